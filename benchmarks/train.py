@@ -6,13 +6,18 @@ batch 400, 20 epochs) in one run, one configuration after the other, against one
 
 * ``floor``: an env with the tracking env's exact spaces whose observations come from a
   pre-drawn pool (it costs nothing), one env, the compact CNN, one torch thread: PPO itself
-  (rollout bookkeeping + the update), the floor of the issue;
+  (rollout bookkeeping + the update), the floor of the issue; ``floor, after learner``: the
+  same free env under the ``after`` learner (four envs, lean CNN, two threads), the ceiling of
+  ``after``;
 * ``before``: the loop as it was: ``FireTwinTrackEnv`` (both cameras), one env in-process
   (``DummyVecEnv``), the compact CNN, one torch thread;
 * ``after``: the faster loop (``TrainConfig``'s defaults): the lean CNN
-  (``agent.rl.policies.LeanExtractor``), two torch threads in the learner, four envs, here
-  stepped in-process (``DummyVecEnv``: the policy acts on the four in one forward pass, one
-  shared scorer; the Dask ablation's workers run it so, with one thread each);
+  (``agent.rl.policies.LeanExtractor``), two threads in the learner (the update and the
+  scorer on two torch threads, the rollout's small policy forwards on one,
+  ``agent.rl.policies.FireTwinPolicy``; the two cameras rendered at once,
+  ``agent.render.renderer.set_num_threads``), four envs, here stepped in-process
+  (``DummyVecEnv``: the policy acts on the four in one forward pass, one shared scorer; the
+  Dask ablation's workers run it so, with one thread each);
 * ``after/subproc``: the same with the four envs in four processes (``SubprocVecEnv``),
   ``twinagent train``'s default (``TrainConfig.vec``), for a machine with free cores.
 
@@ -137,7 +142,7 @@ def bench_floor(cfg: TrainConfig, timesteps: int) -> dict[str, float]:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     configure_threads(cfg.torch_threads)
-    env = DummyVecEnv([DummyTrackEnv])
+    env = DummyVecEnv([DummyTrackEnv] * cfg.n_envs)
     return _learn(make_model(cfg, env, "cpu"), env, timesteps, 0)
 
 
@@ -181,10 +186,10 @@ def main() -> None:
             results["floor"] = bench_floor(before, args.timesteps)
             f = results["floor"]
             print(f"floor          : {f['wall']:6.1f} steps/s wall, {f['cpu']:6.1f} per CPU-s")
-            g = bench_floor(replace(after, n_envs=1), args.timesteps)
+            g = bench_floor(after, args.timesteps)
             print(
-                f"floor, lean    : {g['wall']:6.1f} steps/s wall, {g['cpu']:6.1f} per CPU-s "
-                "(the after learner, two threads, on the free env)",
+                f"floor, after   : {g['wall']:6.1f} steps/s wall, {g['cpu']:6.1f} per CPU-s "
+                "(the after learner: four free envs, lean CNN, two threads)",
                 flush=True,
             )
         for variant in ("base", "vlm-final"):

@@ -11,7 +11,13 @@ from numpy.typing import NDArray
 from agent.errors import ConfigError
 from agent.render.camera import QUADRANTS, Camera, quadrant_images, quadrant_masks, quadrant_means
 from agent.render.palette import DAY, LOW_LIGHT, fuel_base_colours, lighting_preset
-from agent.render.renderer import RenderScene, render, render_pair
+from agent.render.renderer import (
+    RenderScene,
+    get_num_threads,
+    render,
+    render_pair,
+    set_num_threads,
+)
 
 X0, Y0 = 400_000.0, 4_100_000.0  # grid corner, like a UTM easting/northing
 
@@ -257,6 +263,29 @@ def test_render_is_deterministic() -> None:
     for va, vb in ((a.top, b.top), (a.angled, b.angled)):
         for f in dataclasses.fields(va):
             np.testing.assert_array_equal(getattr(va, f.name), getattr(vb, f.name))
+
+
+def test_two_render_threads_give_the_one_thread_images_bit_for_bit() -> None:
+    n, cell = 41, 10.0
+    cx, cy = centre_xy(n, cell)
+    scene = make_scene(n, cell, arrival=disc_arrival(n, cell, cx, cy, 40.0))
+    smoke = np.random.default_rng(5).uniform(0, 5e-4, (n, n)).astype(np.float32)
+    poses = [((cx + 7.0, cy - 3.0, 590.0), 33.0), ((cx - 150.0, cy + 90.0, 700.0), 250.0)]
+    assert get_num_threads() == 1  # the default: a process shares its cores
+    one = [render_pair(scene, pos, yaw, 12.0, smoke, size=37) for pos, yaw in poses]
+    set_num_threads(2)
+    try:
+        assert get_num_threads() == 2
+        two = [render_pair(scene, pos, yaw, 12.0, smoke, size=37) for pos, yaw in poses]
+    finally:
+        set_num_threads(1)
+    for a, b in zip(one, two, strict=True):
+        assert a.top.fire_pixel_count > 0  # a view with fire, sky and ground rows
+        for va, vb in ((a.top, b.top), (a.angled, b.angled)):
+            for f in dataclasses.fields(va):
+                np.testing.assert_array_equal(getattr(va, f.name), getattr(vb, f.name))
+    with pytest.raises(ConfigError, match="render threads"):
+        set_num_threads(0)
 
 
 def test_shapes_and_dtypes_non_square() -> None:

@@ -424,3 +424,38 @@ def _multiply_adds(net: torch.nn.Module, obs: dict[str, torch.Tensor]) -> int:
     for h in handles:
         h.remove()
     return total[0]
+
+
+def test_policy_rollout_calls_run_on_one_thread_and_match_sb3() -> None:
+    from gymnasium import spaces
+    from stable_baselines3.common.policies import MultiInputActorCriticPolicy
+
+    from agent.rl.policies import FireTwinPolicy
+
+    img = spaces.Box(0, 255, (3, 64, 64), np.uint8)
+    space = spaces.Dict({"top": img, "state": spaces.Box(-1.0, 1.0, (10,), np.float32)})
+    kwargs = {"lr_schedule": lambda _: 3e-4, **policy_kwargs("lean")}
+    torch.manual_seed(0)
+    ours = FireTwinPolicy(space, spaces.Discrete(7), **kwargs)
+    torch.manual_seed(0)
+    sb3 = MultiInputActorCriticPolicy(space, spaces.Discrete(7), **kwargs)
+    obs = {"top": torch.randint(0, 256, (4, 3, 64, 64)).float(), "state": torch.randn(4, 10)}
+    seen: list[int] = []
+    ours.features_extractor.register_forward_hook(lambda *_: seen.append(torch.get_num_threads()))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        with torch.no_grad():
+            values = ours.predict_values(obs)
+            np.testing.assert_array_equal(values, sb3.predict_values(obs))
+            torch.manual_seed(1)
+            a, v, logp = ours(obs)
+            torch.manual_seed(1)
+            b, w, logq = sb3(obs)
+        for x, y in ((a, b), (v, w), (logp, logq)):
+            np.testing.assert_array_equal(x, y)
+        ours.evaluate_actions(obs, a)  # the update: gradients on, the learner's threads
+        assert seen == [1, 1, 2]
+        assert torch.get_num_threads() == 2  # restored after each rollout call
+    finally:
+        torch.set_num_threads(threads)

@@ -36,14 +36,21 @@ plume is not skipped; the optical depth is integrated exactly up to the hit poin
 
 The kernels are numba-compiled (``cache=True``; fastmath without the no-NaN/no-inf flags); the
 public functions are pure: the same inputs give the same image, bit for bit.
+
+Threads: the pixel kernel releases the GIL, so with :func:`set_num_threads` (2) :func:`render_pair`
+renders the angled view on a worker thread while the caller renders the nadir one (the two
+images are the ones one thread makes, bit for bit). The default is one thread: a process that
+shares its cores with others (a Dask worker, an env process) gains nothing from a second.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import threading
 import time
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -62,8 +69,10 @@ __all__ = [
     "RenderResult",
     "RenderScene",
     "ViewPair",
+    "get_num_threads",
     "render",
     "render_pair",
+    "set_num_threads",
     "warm_up",
 ]
 
@@ -397,6 +406,36 @@ class ViewPair:
     angled: RenderResult
 
 
+_threads = 1
+_pool: ThreadPoolExecutor | None = None
+_pool_lock = threading.Lock()
+
+
+def set_num_threads(n: int) -> None:
+    """Render :func:`render_pair`'s two views on ``min(n, 2)`` threads (per process).
+
+    Raises:
+        ConfigError: For ``n < 1``.
+    """
+    global _threads
+    if int(n) < 1:
+        raise ConfigError(f"render threads must be >= 1, got {n}")
+    _threads = min(int(n), 2)
+
+
+def get_num_threads() -> int:
+    """Threads :func:`render_pair` uses (1 or 2)."""
+    return _threads
+
+
+def _worker() -> ThreadPoolExecutor:
+    global _pool
+    with _pool_lock:
+        if _pool is None:
+            _pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="firetwin-render")
+        return _pool
+
+
 def render(
     scene: RenderScene,
     camera: Camera,
@@ -459,6 +498,12 @@ def render_pair(
     angled_cam = Camera(x, y, z, yaw_deg, angled_pitch_deg, fov_deg, size, size)
     smoke, box = _prepare_smoke(scene, smoke_kg_m2)
     t = _checked_time(t_s)
+    if _threads > 1:  # odd rows of both views on the worker, even ones here: balanced
+        jobs = tuple(_view_job(scene, c, t, smoke, box, lighting) for c in (top_cam, angled_cam))
+        odd = _worker().submit(_render_rows, jobs, 1, 2)
+        _render_rows(jobs, 0, 2)
+        odd.result()
+        return ViewPair(top=_result(jobs[0].frame), angled=_result(jobs[1].frame))
     return ViewPair(
         top=_render_view(scene, top_cam, t, smoke, box, lighting),
         angled=_render_view(scene, angled_cam, t, smoke, box, lighting),
@@ -675,14 +720,25 @@ def _sky(lighting: Lighting) -> _Sky:
     )
 
 
-def _render_view(
+class _ViewJob(NamedTuple):
+    """One view's kernel arguments and its output frame (filled by :func:`_render_rows`)."""
+
+    layers: _Layers
+    geo: _Geometry
+    cam: _Pinhole
+    sky: _Sky
+    t_s: float
+    frame: _Frame
+
+
+def _view_job(
     scene: RenderScene,
     camera: Camera,
     t_s: float,
     smoke: NDArray[np.float32],
     box: NDArray[np.int64],
     lighting: Lighting,
-) -> RenderResult:
+) -> _ViewJob:
     ny, nx = scene.shape
     geo = _Geometry(
         x_min_m=scene.x_min_m,
@@ -724,7 +780,16 @@ def _render_view(
         residence_s=scene.residence_time_s,
         smoke_kg_m2=smoke,
     )
-    _render_kernel(layers, geo, cam, _sky(lighting), t_s, frame)
+    return _ViewJob(layers, geo, cam, _sky(lighting), t_s, frame)
+
+
+def _render_rows(jobs: tuple[_ViewJob, ...], row0: int, row_step: int) -> None:
+    """Render rows ``row0, row0 + row_step, ...`` of every job's view (releases the GIL)."""
+    for job in jobs:
+        _render_kernel(job.layers, job.geo, job.cam, job.sky, job.t_s, job.frame, row0, row_step)
+
+
+def _result(frame: _Frame) -> RenderResult:
     depth = frame.depth_m
     depth[depth < 0.0] = np.inf
     state = frame.fire_state
@@ -735,6 +800,19 @@ def _render_view(
         smoke_optical_depth=frame.tau,
         depth_m=depth,
     )
+
+
+def _render_view(
+    scene: RenderScene,
+    camera: Camera,
+    t_s: float,
+    smoke: NDArray[np.float32],
+    box: NDArray[np.int64],
+    lighting: Lighting,
+) -> RenderResult:
+    job = _view_job(scene, camera, t_s, smoke, box, lighting)
+    _render_rows((job,), 0, 1)
+    return _result(job.frame)
 
 
 # --------------------------------------------------------------------------------------------
@@ -952,11 +1030,18 @@ def _march(
     return tau, hit, t_hit
 
 
-@njit(cache=True, fastmath=_FASTMATH)
+@njit(cache=True, fastmath=_FASTMATH, nogil=True)
 def _render_kernel(
-    layers: _Layers, geo: _Geometry, cam: _Pinhole, sky: _Sky, t_s: float, out: _Frame
+    layers: _Layers,
+    geo: _Geometry,
+    cam: _Pinhole,
+    sky: _Sky,
+    t_s: float,
+    out: _Frame,
+    row0: int,
+    row_step: int,
 ) -> None:
-    """Render every pixel of ``cam`` at time ``t_s`` into ``out``."""
+    """Render rows ``row0::row_step`` of ``cam`` at time ``t_s`` into ``out``."""
     inv_cell = 1.0 / geo.cell_size_m
     fwd, right, up = cam.forward, cam.right, cam.up
     elev, block_slope, lit_rgb, lit, arrival, residence, smoke = layers
@@ -965,7 +1050,7 @@ def _render_kernel(
     frame = math.floor(t_s * 2.0)  # flame flicker changes twice a second
     col = np.empty(3, dtype=np.float64)
     smoke_col = np.empty(3, dtype=np.float64)
-    for row in range(h_img):
+    for row in range(row0, h_img, row_step):
         sy = (1.0 - (row + 0.5) / h_img * 2.0) * cam.tan_half_y
         for c in range(w_img):
             sx = ((c + 0.5) / w_img * 2.0 - 1.0) * cam.tan_half_x

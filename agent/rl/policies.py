@@ -18,20 +18,28 @@ over both cameras computes the same but was no faster on CPU.
 
 Images arrive from SB3 transposed to ``(C, H, W)``; scaled to [0, 1] for the NatureCNN and the
 compact network (SB3's ``preprocess_obs``), raw 0..255 floats for the lean one.
+
+:class:`FireTwinPolicy` is SB3's ``MultiInputActorCriticPolicy`` with one change of schedule,
+not of maths: its calls without gradients (the action and value of every rollout step, on a
+batch of ``n_envs`` observations) run on one torch thread, because waking a second thread
+costs more than it saves on a batch that small; the update keeps the learner's threads.
 """
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from typing import Any
 
 import torch
 from gymnasium import spaces
+from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 from agent.rl.config import EXTRACTORS
 
-__all__ = ["CompactExtractor", "LeanExtractor", "policy_kwargs"]
+__all__ = ["CompactExtractor", "FireTwinPolicy", "LeanExtractor", "policy_kwargs"]
 
 
 class CompactExtractor(BaseFeaturesExtractor):
@@ -117,6 +125,45 @@ class LeanExtractor(CompactExtractor):
             nn.Conv2d(32, 32, kernel_size=3, stride=2),
             nn.ReLU(),
         ]
+
+
+@contextlib.contextmanager
+def _inference_threads(n: int) -> Iterator[None]:
+    """At most ``n`` torch threads inside, when no gradient is being recorded."""
+    before = torch.get_num_threads()
+    if torch.is_grad_enabled() or before <= n:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+class FireTwinPolicy(MultiInputActorCriticPolicy):
+    """``MultiInputActorCriticPolicy`` whose gradient-free calls run on one torch thread.
+
+    The results are SB3's; only the thread count of the rollout's small forward passes
+    (``forward``, ``predict_values``, ``_predict`` under ``torch.no_grad``) changes.
+    """
+
+    #: Torch threads of the gradient-free calls.
+    inference_threads = 1
+
+    def forward(self, obs: Any, deterministic: bool = False) -> Any:
+        """SB3's forward (actions, values, log-probabilities) on ``inference_threads``."""
+        with _inference_threads(self.inference_threads):
+            return super().forward(obs, deterministic)
+
+    def predict_values(self, obs: Any) -> torch.Tensor:
+        """SB3's value estimate on ``inference_threads``."""
+        with _inference_threads(self.inference_threads):
+            return super().predict_values(obs)
+
+    def _predict(self, observation: Any, deterministic: bool = False) -> torch.Tensor:
+        with _inference_threads(self.inference_threads):
+            return super()._predict(observation, deterministic)
 
 
 def policy_kwargs(extractor: str) -> dict[str, Any]:

@@ -43,7 +43,7 @@ import numpy as np
 
 from agent.errors import ConfigError
 from agent.rl.config import TrainConfig
-from agent.rl.policies import policy_kwargs
+from agent.rl.policies import FireTwinPolicy, policy_kwargs
 from agent.sim.env import EnvConfig, FireTwinTrackEnv
 from agent.sim.reward import get_variant
 from agent.vlm.registry import scorer_provenance, shared_scorer
@@ -93,16 +93,20 @@ class TrainResult:
 
 
 def configure_threads(n: int = 1) -> None:
-    """Make torch use ``n`` threads and OpenMP wait passively (per process).
+    """Make torch and the renderer use ``n`` threads, OpenMP wait passively (per process).
 
     On a few shared cores the default active OpenMP wait makes PPO several times slower.
     The variable only takes effect before OpenMP starts, so the CLI sets it before importing
-    torch as well.
+    torch as well. With ``n >= 2`` the renderer draws the two cameras at once
+    (:func:`agent.render.renderer.set_num_threads`).
     """
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     import torch
 
+    from agent.render.renderer import set_num_threads
+
     torch.set_num_threads(max(int(n), 1))
+    set_num_threads(max(int(n), 1))
 
 
 def resolve_device(device: str) -> str:
@@ -205,7 +209,7 @@ def make_model(cfg: TrainConfig, vec_env: Any, device: str) -> Any:
 
     p = cfg.ppo
     return PPO(
-        "MultiInputPolicy",
+        FireTwinPolicy,
         vec_env,
         learning_rate=p.learning_rate,
         n_steps=p.n_steps // cfg.n_envs,
