@@ -5,7 +5,8 @@ a wind-driven fire with an elliptical arrival-time field and a smoke plume downw
 
 1. times the first call (numba compile or cache load) separately;
 2. times ``render_pair`` (nadir + 45 degree view, 64 x 64) at the fire front, 100 m and 1 km
-   away, with and without smoke, one core;
+   away, with and without smoke, one core, then the same calls on two threads (wall time and
+   the ratio: ``agent.render.renderer.set_num_threads(2)``);
 3. times a pure-numpy reference renderer of the nadir view (fixed-point ray/heightfield
    intersection, hillshade, fire state) measured in the same run, and prints the ratio;
 4. writes sample PNGs (day, low light, distant smoke) to ``.bench/render/`` (64 x 64 frames
@@ -28,7 +29,7 @@ from PIL import Image
 
 from agent.render.camera import Camera
 from agent.render.palette import DAY, LOW_LIGHT
-from agent.render.renderer import RenderScene, render, render_pair
+from agent.render.renderer import RenderScene, render, render_pair, set_num_threads
 
 CELL = 30.0
 Pose = tuple[float, float, float]
@@ -212,9 +213,15 @@ def main() -> None:
                 render_pair(scene, pos, next(yaws), t_s, sm)
 
             sec, wall = timed(step, args.frames)
+            set_num_threads(2)
+            try:
+                _, wall2 = timed(step, args.frames)
+            finally:
+                set_num_threads(1)
             print(
                 f"  {name:11s} {label:5s}: {1 / sec:6.0f} pairs/s per CPU-second "
-                f"({sec * 1e3:.2f} ms CPU, {wall * 1e3:.2f} ms wall)"
+                f"({sec * 1e3:.2f} ms CPU, {wall * 1e3:.2f} ms wall); two threads "
+                f"{wall2 * 1e3:.2f} ms wall (x{wall / wall2:.2f})"
             )
 
     cam = Camera(*poses["at front"][0], yaw_deg=poses["at front"][1])

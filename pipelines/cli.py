@@ -5,7 +5,12 @@ baselines, report). Both run on a local Dask cluster unless ``--scheduler`` or
 ``--scheduler-file`` names an existing one.
 
 Exit codes: 0 every unit succeeded (or was already done), 1 some units failed (each is in the
-summary and the results store), 2 bad input (one line naming the file and the problem).
+summary and the results store) or the command was stopped (Ctrl-C, SIGTERM, SIGHUP), 2 bad
+input (one line naming the file and the problem).
+
+SIGTERM and SIGHUP stop a command as Ctrl-C does: the cleanup runs (the twinservers it started,
+which live in their own sessions, and the local Dask cluster are stopped), and the units that
+finished stay in the results store for the next run to skip.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ import functools
 import logging
 import os
 import shlex
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -344,6 +350,12 @@ def _command_line(ctx: click.Context) -> str:
     return " ".join(words)
 
 
+def _interrupt(signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt(f"stopped by {signal.Signals(signum).name}")
+
+
 def main() -> None:
-    """Entry point of ``python -m pipelines``."""
+    """Entry point of ``python -m pipelines`` (SIGTERM and SIGHUP unwind like Ctrl-C)."""
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
     cli(prog_name="python -m pipelines")

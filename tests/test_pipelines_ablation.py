@@ -7,6 +7,8 @@ import csv
 import json
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -192,3 +194,44 @@ def test_failed_training_fails_its_evaluations_only(tmp_path: Path) -> None:
         "PipelineError: upstream training train-base-s0 failed: ConfigError: bad"
     )
     assert ResultStore(tmp_path / "out").get(unit.unit_id) == record
+
+
+@pytest.mark.e2e
+def test_sigterm_stops_the_command_and_the_servers_it_started(twins: Path, tmp_path: Path) -> None:
+    out = tmp_path / "stopped"
+    args = [
+        "--twins", str(twins), "--twin", "abl_tiny@latest", "--out", str(out),
+        "--variants", "base", "--seeds", "1", "--tasks", "2", "--spawns", "1",
+        "--baselines", "lawnmower", "--timesteps", "1000000", "--max-episode-steps", "24",
+        "--eval-max-steps", "16", "--n-steps", "24", "--batch-size", "12", "--n-epochs", "1",
+        "--n-envs", "1", "--extractor", "compact", "--scorer", "heuristic", "--eval-every", "0",
+        "--checkpoint-every", "0", "--device", "cpu", "--no-tensorboard", "--workers", "1",
+        "--no-progress",
+    ]  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pipelines", "ablation", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        progress = out / "runs" / "train-base-s0" / "progress.csv"
+        deadline = time.monotonic() + 180
+        while not progress.is_file() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert progress.is_file(), proc.communicate(timeout=30)[0]  # training is under way
+        (log,) = (out / "servers").glob("twinserver-*.log")
+        url = f"http://127.0.0.1:{log.stem.rsplit('-', 1)[1]}"
+        assert httpx.get(f"{url}/healthz", timeout=5).status_code == 200
+        proc.send_signal(signal.SIGTERM)
+        output = proc.communicate(timeout=90)[0]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, output  # stopped, as by Ctrl-C
+    assert "Aborted" in output
+    with pytest.raises(httpx.TransportError):  # the server in its own session is gone too
+        httpx.get(f"{url}/healthz", timeout=5)
+    from pipelines.store import ResultStore
+
+    assert ResultStore(out).get("train-base-s0") is None  # nothing half-recorded as done

@@ -1,9 +1,10 @@
 """PPO training of the tracking agent against a served twin (Stable-Baselines3).
 
-:func:`train` runs SB3's PPO with ``MultiInputPolicy`` on :class:`~agent.sim.env.FireTwinTrackEnv`
-with the FIRE-VLM paper's hyperparameters by default (:class:`PPOHyperparams`), vectorised envs,
-periodic evaluation that keeps the best checkpoint by evaluation return, resumable checkpoints,
-TensorBoard and CSV logs, and a progress bar.
+:func:`train` runs SB3's PPO with :class:`~agent.rl.policies.FireTwinPolicy` (SB3's
+multi-input actor-critic) on :class:`~agent.sim.env.FireTwinTrackEnv` with the FIRE-VLM paper's
+hyperparameters by default (:class:`PPOHyperparams`), vectorised envs, periodic evaluation
+that keeps the best checkpoint by evaluation return, resumable checkpoints, TensorBoard and
+CSV logs, and a progress bar.
 
 A run folder (``TrainConfig.out_dir``)::
 
