@@ -458,7 +458,9 @@ def render(
         The image and its per-pixel ground truth.
     """
     smoke, box = _prepare_smoke(scene, smoke_kg_m2)
-    return _render_view(scene, camera, _checked_time(t_s), smoke, box, lighting)
+    job = _view_job(scene, camera, _checked_time(t_s), smoke, box, lighting)
+    _render_rows((job,), 0, 1)
+    return _result(job.frame)
 
 
 def render_pair(
@@ -498,16 +500,14 @@ def render_pair(
     angled_cam = Camera(x, y, z, yaw_deg, angled_pitch_deg, fov_deg, size, size)
     smoke, box = _prepare_smoke(scene, smoke_kg_m2)
     t = _checked_time(t_s)
+    jobs = tuple(_view_job(scene, c, t, smoke, box, lighting) for c in (top_cam, angled_cam))
     if _threads > 1:  # odd rows of both views on the worker, even ones here: balanced
-        jobs = tuple(_view_job(scene, c, t, smoke, box, lighting) for c in (top_cam, angled_cam))
         odd = _worker().submit(_render_rows, jobs, 1, 2)
         _render_rows(jobs, 0, 2)
         odd.result()
-        return ViewPair(top=_result(jobs[0].frame), angled=_result(jobs[1].frame))
-    return ViewPair(
-        top=_render_view(scene, top_cam, t, smoke, box, lighting),
-        angled=_render_view(scene, angled_cam, t, smoke, box, lighting),
-    )
+    else:
+        _render_rows(jobs, 0, 1)
+    return ViewPair(top=_result(jobs[0].frame), angled=_result(jobs[1].frame))
 
 
 def warm_up() -> float:
@@ -800,19 +800,6 @@ def _result(frame: _Frame) -> RenderResult:
         smoke_optical_depth=frame.tau,
         depth_m=depth,
     )
-
-
-def _render_view(
-    scene: RenderScene,
-    camera: Camera,
-    t_s: float,
-    smoke: NDArray[np.float32],
-    box: NDArray[np.int64],
-    lighting: Lighting,
-) -> RenderResult:
-    job = _view_job(scene, camera, t_s, smoke, box, lighting)
-    _render_rows((job,), 0, 1)
-    return _result(job.frame)
 
 
 # --------------------------------------------------------------------------------------------
