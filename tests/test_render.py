@@ -271,14 +271,15 @@ def test_two_render_threads_give_the_one_thread_images_bit_for_bit() -> None:
     scene = make_scene(n, cell, arrival=disc_arrival(n, cell, cx, cy, 40.0))
     smoke = np.random.default_rng(5).uniform(0, 5e-4, (n, n)).astype(np.float32)
     poses = [((cx + 7.0, cy - 3.0, 590.0), 33.0), ((cx - 150.0, cy + 90.0, 700.0), 250.0)]
-    assert get_num_threads() == 1  # the default: a process shares its cores
-    one = [render_pair(scene, pos, yaw, 12.0, smoke, size=37) for pos, yaw in poses]
-    set_num_threads(2)
+    before = get_num_threads()  # 1 unless this process trained with two threads
     try:
+        set_num_threads(1)
+        one = [render_pair(scene, pos, yaw, 12.0, smoke, size=37) for pos, yaw in poses]
+        set_num_threads(5)  # at most two: the two views
         assert get_num_threads() == 2
         two = [render_pair(scene, pos, yaw, 12.0, smoke, size=37) for pos, yaw in poses]
     finally:
-        set_num_threads(1)
+        set_num_threads(before)
     for a, b in zip(one, two, strict=True):
         assert a.top.fire_pixel_count > 0  # a view with fire, sky and ground rows
         for va, vb in ((a.top, b.top), (a.angled, b.angled)):
