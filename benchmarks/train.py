@@ -27,8 +27,12 @@ process, its env processes and the server), and the ratio to the floor and to ``
 the same variant. The machine load is printed before and after: on a shared box wall-clock
 figures move with it, per-CPU-second ones much less.
 
+``--repeat N`` runs N rounds over the configurations, one after the other, and prints the
+median of each rate and of each round's ratio to ``before``: on a shared box one round's
+figures move by 10 % or more.
+
 Run: ``python benchmarks/train.py [--timesteps 4000] [--scorer firelite] [--shape 120]
-[--only before,after]``.
+[--only before,after] [--repeat 3]``.
 """
 
 from __future__ import annotations
@@ -146,6 +150,60 @@ def bench_floor(cfg: TrainConfig, timesteps: int) -> dict[str, float]:
     return _learn(make_model(cfg, env, "cpu"), env, timesteps, 0)
 
 
+def _line(name: str, r: dict[str, float], results: dict[str, dict[str, float]]) -> str:
+    line = f"{name:23s}: {r['wall']:6.1f} steps/s wall, {r['cpu']:6.1f} per CPU-s"
+    if "floor" in results and not name.startswith("floor"):
+        fl = results["floor"]
+        line += f"; x{r['wall'] / fl['wall']:.2f} of the floor (wall)"
+        line += f", x{r['cpu'] / fl['cpu']:.2f} (CPU)"
+    variant = name.rsplit("/", 1)[-1]
+    prior = results.get(f"before/{variant}")
+    if name.startswith("after") and prior is not None:
+        line += f"; x{r['wall'] / prior['wall']:.2f} of before (wall)"
+        line += f", x{r['cpu'] / prior['cpu']:.2f} (CPU)"
+    return line
+
+
+def _round(
+    only: set[str],
+    configs: dict[str, TrainConfig],
+    before: TrainConfig,
+    after: TrainConfig,
+    timesteps: int,
+    pid: int,
+) -> dict[str, dict[str, float]]:
+    """One pass over the configurations, printing a line each; ``{name: rates}``."""
+    results: dict[str, dict[str, float]] = {}
+    if "floor" in only:
+        for name, cfg in (("floor", before), ("floor, after learner", after)):
+            results[name] = bench_floor(cfg, timesteps)
+            print(_line(name, results[name], results), flush=True)
+    for variant in ("base", "vlm-final"):
+        for name, cfg in configs.items():
+            if name in only:
+                key = f"{name}/{variant}"
+                results[key] = bench_config(replace(cfg, variant=variant), timesteps, pid)
+                print(_line(key, results[key], results), flush=True)
+    return results
+
+
+def _medians(rounds: list[dict[str, dict[str, float]]]) -> None:
+    """Median over rounds of each rate, and the median of each round's ratio to before."""
+    print(f"median of {len(rounds)} rounds:")
+    for name in rounds[0]:
+        wall = float(np.median([r[name]["wall"] for r in rounds]))
+        cpu = float(np.median([r[name]["cpu"] for r in rounds]))
+        line = f"  {name:23s}: {wall:6.1f} steps/s wall, {cpu:6.1f} per CPU-s"
+        prior = f"before/{name.rsplit('/', 1)[-1]}"
+        if name.startswith("after") and prior in rounds[0]:
+            ratios = [r[name]["wall"] / r[prior]["wall"] for r in rounds]
+            cpu_ratios = [r[name]["cpu"] / r[prior]["cpu"] for r in rounds]
+            line += f"; x{np.median(ratios):.2f} of before (wall; rounds "
+            line += ", ".join(f"{x:.2f}" for x in ratios)
+            line += f"), x{np.median(cpu_ratios):.2f} (CPU)"
+        print(line, flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--timesteps", type=int, default=4000)
@@ -156,6 +214,9 @@ def main() -> None:
     ap.add_argument("--task", type=int, default=2)
     ap.add_argument(
         "--only", default="floor,before,after,after/subproc", help="configurations to run"
+    )
+    ap.add_argument(
+        "--repeat", type=int, default=1, help="rounds over every configuration (medians printed)"
     )
     args = ap.parse_args()
     only = set(args.only.split(","))
@@ -181,34 +242,14 @@ def main() -> None:
         before = replace(common, extractor="compact", torch_threads=1, n_envs=1, vec="dummy")
         after = replace(common, extractor="lean", torch_threads=2, n_envs=4, vec="dummy")
         subproc = replace(after, vec="subproc")
-        results: dict[str, dict[str, float]] = {}
-        if "floor" in only:
-            results["floor"] = bench_floor(before, args.timesteps)
-            f = results["floor"]
-            print(f"floor          : {f['wall']:6.1f} steps/s wall, {f['cpu']:6.1f} per CPU-s")
-            g = bench_floor(after, args.timesteps)
-            print(
-                f"floor, after   : {g['wall']:6.1f} steps/s wall, {g['cpu']:6.1f} per CPU-s "
-                "(the after learner: four free envs, lean CNN, two threads)",
-                flush=True,
-            )
-        for variant in ("base", "vlm-final"):
-            for name, cfg in (("before", before), ("after", after), ("after/subproc", subproc)):
-                if name not in only:
-                    continue
-                r = bench_config(replace(cfg, variant=variant), args.timesteps, pid)
-                results[f"{name}/{variant}"] = r
-                line = f"{name:13s} {variant:9s}: {r['wall']:6.1f} steps/s wall, "
-                line += f"{r['cpu']:6.1f} per CPU-s"
-                if "floor" in results:
-                    fl = results["floor"]
-                    line += f"; x{r['wall'] / fl['wall']:.2f} of the floor (wall)"
-                    line += f", x{r['cpu'] / fl['cpu']:.2f} (CPU)"
-                prior = results.get(f"before/{variant}")
-                if name.startswith("after") and prior is not None:
-                    line += f"; x{r['wall'] / prior['wall']:.2f} of before (wall)"
-                    line += f", x{r['cpu'] / prior['cpu']:.2f} (CPU)"
-                print(line, flush=True)
+        configs = {"before": before, "after": after, "after/subproc": subproc}
+        rounds: list[dict[str, dict[str, float]]] = []
+        for k in range(args.repeat):
+            if args.repeat > 1:
+                print(f"round {k + 1} of {args.repeat} (load {_load()})", flush=True)
+            rounds.append(_round(only, configs, before, after, args.timesteps, pid))
+        if args.repeat > 1:
+            _medians(rounds)
     print(f"load after: {_load()}")
 
 
