@@ -19,7 +19,7 @@ batch 400, 20 epochs) in one run, one configuration after the other, against one
   (``DummyVecEnv``: the policy acts on the four in one forward pass, one shared scorer; the
   Dask ablation's workers run it so, with one thread each);
 * ``after/subproc``: the same with the four envs in four processes (``SubprocVecEnv``),
-  ``twinagent train``'s default (``TrainConfig.vec``), for a machine with free cores.
+  what ``twinagent train``'s default (``vec="auto"``) picks on a machine with more cores than envs.
 
 ``base`` and ``vlm-final`` each, with the same scorer (``--scorer``, default the training
 default ``firelite``). Every figure is steps per wall-clock second and per CPU-second (this

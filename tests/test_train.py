@@ -459,3 +459,25 @@ def test_policy_rollout_calls_run_on_one_thread_and_match_sb3() -> None:
         assert torch.get_num_threads() == 2  # restored after each rollout call
     finally:
         torch.set_num_threads(threads)
+
+
+def test_vec_auto_steps_envs_in_processes_only_with_cores_to_spare(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from agent.errors import ConfigError
+    from agent.rl import config
+
+    cfg = TrainConfig(server_url="http://x", twin="t@1.0.0", out_dir=Path("run"))
+    assert cfg.vec == "auto"
+    assert cfg.n_envs == 4
+    monkeypatch.setattr(config.os, "cpu_count", lambda: 2)
+    assert cfg.resolved_vec == "dummy"  # 2 cores: processes cost more than they give
+    monkeypatch.setattr(config.os, "cpu_count", lambda: 16)
+    assert cfg.resolved_vec == "subproc"
+    assert replace(cfg, n_envs=16).resolved_vec == "dummy"
+    monkeypatch.setattr(config.os, "cpu_count", lambda: None)
+    assert cfg.resolved_vec == "dummy"
+    for explicit in ("dummy", "subproc"):
+        assert replace(cfg, vec=explicit).resolved_vec == explicit
+    with pytest.raises(ConfigError, match="--vec 'threads' must be 'auto', 'dummy' or 'subproc'"):
+        replace(cfg, vec="threads").validate()

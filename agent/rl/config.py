@@ -10,6 +10,7 @@ nor Stable-Baselines3.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,8 +22,8 @@ __all__ = ["EXTRACTORS", "VEC_ENVS", "PPOHyperparams", "TrainConfig"]
 
 #: Feature extractors (``agent.rl.policies.policy_kwargs``).
 EXTRACTORS = ("lean", "compact", "nature")
-#: Vectorised-env kinds: in-process sequential, or one process per env.
-VEC_ENVS = ("dummy", "subproc")
+#: Vectorised-env kinds: chosen by the core count, in-process sequential, or one process per env.
+VEC_ENVS = ("auto", "dummy", "subproc")
 
 
 @dataclass(frozen=True)
@@ -70,8 +71,10 @@ class TrainConfig:
         max_episode_steps: Episode length (the paper's 4000).
         n_envs: Envs collecting the rollout together (the policy acts on all of them in one
             forward pass).
-        vec: ``"subproc"`` (one process per env, the default: the envs step in parallel) or
-            ``"dummy"`` (in-process, one after the other, one shared scorer).
+        vec: ``"subproc"`` (one process per env: the envs step in parallel), ``"dummy"``
+            (in-process, one after the other, one shared scorer) or ``"auto"`` (the default:
+            ``subproc`` when the machine has more cores than ``n_envs``, else ``dummy``; on 2
+            cores the processes cost more than they give, docs/results.md).
         device: ``"auto"`` (CUDA when present), ``"cpu"``, ``"cuda"``.
         extractor: ``"lean"`` (default), ``"compact"`` (:mod:`agent.rl.policies`) or
             ``"nature"`` (SB3's NatureCNN).
@@ -102,7 +105,7 @@ class TrainConfig:
     image_size: int = 64
     max_episode_steps: int = 4000
     n_envs: int = 4
-    vec: str = field(default="subproc", metadata={"choices": VEC_ENVS})
+    vec: str = field(default="auto", metadata={"choices": VEC_ENVS})
     device: str = "auto"
     extractor: str = field(default="lean", metadata={"choices": EXTRACTORS})
     ppo: PPOHyperparams = field(default_factory=PPOHyperparams)
@@ -117,6 +120,13 @@ class TrainConfig:
     torch_threads: int = 2
     progress: bool = True
     tensorboard: bool = True
+
+    @property
+    def resolved_vec(self) -> str:
+        """``dummy`` or ``subproc``: ``auto`` resolved by this machine's core count."""
+        if self.vec != "auto":
+            return self.vec
+        return "subproc" if (os.cpu_count() or 1) > self.n_envs else "dummy"
 
     @property
     def resolved_shaping_gamma(self) -> float:
@@ -143,7 +153,7 @@ class TrainConfig:
         if self.scorer not in SCORERS:
             raise ConfigError(f"--scorer {self.scorer!r} is not one of {', '.join(SCORERS)}")
         if self.vec not in VEC_ENVS:
-            raise ConfigError(f"--vec {self.vec!r} must be 'dummy' or 'subproc'")
+            raise ConfigError(f"--vec {self.vec!r} must be 'auto', 'dummy' or 'subproc'")
         if not self.prompt.strip():
             raise ConfigError("--prompt is empty: give P1..P4 or a text")
         if self.shaping_gamma is not None and not 0.0 < self.shaping_gamma <= 1.0:

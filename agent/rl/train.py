@@ -154,7 +154,7 @@ def make_env(
     from stable_baselines3.common.monitor import Monitor
 
     def _init() -> gym.Env[Any, Any]:
-        if cfg.vec == "subproc" and cfg.n_envs > 1:
+        if cfg.resolved_vec == "subproc" and cfg.n_envs > 1:
             configure_threads(1)  # an env process: the scorer's forward on one thread
         env: gym.Env[Any, Any] = FireTwinTrackEnv(
             cfg.server_url,
@@ -199,7 +199,7 @@ def make_vec_env(cfg: TrainConfig, monitor_dir: Path | None = None, append: bool
         )
         for i in range(cfg.n_envs)
     ]
-    if cfg.vec == "subproc" and cfg.n_envs > 1:
+    if cfg.resolved_vec == "subproc" and cfg.n_envs > 1:
         return SubprocVecEnv(factories, start_method="forkserver")
     return DummyVecEnv(factories)
 
@@ -246,6 +246,7 @@ def _run_metadata(cfg: TrainConfig, pinned_twin: str, device: str) -> dict[str, 
     d["twin"] = pinned_twin
     d["twin_requested"] = cfg.twin
     d["device_resolved"] = device
+    d["vec_resolved"] = cfg.resolved_vec
     d["sb3_n_steps_per_env"] = cfg.ppo.n_steps // cfg.n_envs
     reward = cfg.reward()
     d["prompt_text"] = reward.prompt_text
