@@ -207,7 +207,8 @@ def main() -> None:
     print(f"render_pair 64x64, {args.frames} calls each, yaw jittered:")
     for name, (pos, yaw) in poses.items():
         for label, sm in (("smoke", smoke), ("clear", None)):
-            yaws = iter(yaw + rng.normal(0, 20, args.frames))
+            jitter = yaw + rng.normal(0, 20, args.frames)
+            yaws = iter(np.concatenate([jitter, jitter]))  # the same poses for both timings
 
             def step(pos: Pose = pos, yaws: Iterator[float] = yaws, sm: Smoke = sm) -> None:
                 render_pair(scene, pos, next(yaws), t_s, sm)
