@@ -845,6 +845,24 @@ def _bilinear(
 
 
 @njit(cache=True, fastmath=_FASTMATH)
+def _cell_weights(
+    gx: float, gy: float, ny: int, nx: int
+) -> tuple[int, int, float, float, float, float]:
+    """Cell ``(i, j)`` and the bilinear weights of its four corners at grid point ``(gx, gy)``.
+
+    ``gx, gy`` are in cell units from the first cell centre (clamped to the grid), the weights
+    those of ``[i, j], [i, j + 1], [i + 1, j], [i + 1, j + 1]``.
+    """
+    fx = min(max(gx, 0.0), nx - 1.000001)
+    fy = min(max(gy, 0.0), ny - 1.000001)
+    j = int(fx)
+    i = int(fy)
+    wx = fx - j
+    wy = fy - i
+    return i, j, (1.0 - wy) * (1.0 - wx), (1.0 - wy) * wx, wy * (1.0 - wx), wy * wx
+
+
+@njit(cache=True, fastmath=_FASTMATH)
 def _hash01(i: int, j: int, k: int) -> float:
     """Deterministic hash of three integers to ``[0, 1)``."""
     h = (i * 374761393 + j * 668265263 + k * 1442695041) & 0xFFFFFFFF
@@ -945,16 +963,9 @@ def _march(
             continue
         px = ox + t * dx
         py = oy + t * dy
-        fx = min(max((px - x_min) * inv_cell - 0.5, 0.0), nx - 1.000001)
-        fy = min(max((y_max - py) * inv_cell - 0.5, 0.0), ny - 1.000001)
-        j = int(fx)
-        i = int(fy)
-        wx = fx - j
-        wy = fy - i
-        w00 = (1.0 - wy) * (1.0 - wx)
-        w01 = (1.0 - wy) * wx
-        w10 = wy * (1.0 - wx)
-        w11 = wy * wx
+        i, j, w00, w01, w10, w11 = _cell_weights(
+            (px - x_min) * inv_cell - 0.5, (y_max - py) * inv_cell - 0.5, ny, nx
+        )
         hgt = (
             w00 * elev[i, j]
             + w01 * elev[i, j + 1]
@@ -1110,16 +1121,7 @@ def _shade_hit(
     ny, nx = arrival.shape
     gx = (px - x_min) * inv_cell - 0.5
     gy = (y_max - py) * inv_cell - 0.5
-    fx = min(max(gx, 0.0), nx - 1.000001)
-    fy = min(max(gy, 0.0), ny - 1.000001)
-    j = int(fx)
-    i = int(fy)
-    wx = fx - j
-    wy = fy - i
-    w00 = (1.0 - wy) * (1.0 - wx)
-    w01 = (1.0 - wy) * wx
-    w10 = wy * (1.0 - wx)
-    w11 = wy * wx
+    i, j, w00, w01, w10, w11 = _cell_weights(gx, gy, ny, nx)
     # Sub-cell texture: smooth noise on a quarter-cell lattice, +-8 %.
     tex = 0.92 + 0.16 * _value_noise(gx * 4.0, gy * 4.0, 0)
     for k in range(3):
