@@ -39,8 +39,9 @@ public functions are pure: the same inputs give the same image, bit for bit.
 
 Threads: the pixel kernel releases the GIL, so with :func:`set_num_threads` (2) :func:`render_pair`
 renders the odd rows of both views on a worker thread while the caller renders the even rows
-(the two images are the ones one thread makes, bit for bit). The default is one thread: a process that
-shares its cores with others (a Dask worker, an env process) gains nothing from a second.
+(the two images are the ones one thread makes, bit for bit). The default is one thread: a
+process that shares its cores with others (a Dask worker, an env process) gains nothing from a
+second.
 """
 
 from __future__ import annotations
