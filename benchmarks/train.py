@@ -12,17 +12,30 @@ batch 400, 20 epochs) in one run, one configuration after the other, against one
 * ``before``: the loop as it was: ``FireTwinTrackEnv`` (both cameras), one env in-process
   (``DummyVecEnv``), the compact CNN, one torch thread;
 * ``after``: the faster loop (``TrainConfig``'s defaults): the lean CNN
-  (``agent.rl.policies.LeanExtractor``), two threads in the learner (the update and the
-  scorer on two torch threads, the rollout's small policy forwards on one,
-  ``agent.rl.policies.FireTwinPolicy``; the two cameras rendered at once,
-  ``agent.render.renderer.set_num_threads``), four envs, here stepped in-process
-  (``DummyVecEnv``: the policy acts on the four in one forward pass, one shared scorer; the
-  Dask ablation's workers run it so, with one thread each);
+  (``agent.rl.policies.LeanExtractor``), two threads in the learner (the update on two torch
+  threads, the rollout's small policy forwards on one, ``agent.rl.policies.FireTwinPolicy``),
+  four envs, in-process, stepped two at a time on two threads (``agent.rl.vec.ThreadVecEnv``,
+  each rendering and scoring on one thread; the policy acts on the four in one forward pass,
+  one shared scorer): what ``vec="auto"`` picks with no more cores than envs;
+* ``after/dummy``: the same with the four envs stepped one after the other (SB3's
+  ``DummyVecEnv``; the scorer on the learner's two threads, the two cameras rendered at once,
+  ``agent.render.renderer.set_num_threads``); the Dask ablation's workers run it so, with one
+  thread each;
 * ``after/subproc``: the same with the four envs in four processes (``SubprocVecEnv``),
-  what ``twinagent train``'s default (``vec="auto"``) picks on a machine with more cores than envs.
+  what ``vec="auto"`` picks on a machine with more cores than envs.
 
 ``base`` and ``vlm-final`` each, with the same scorer (``--scorer``, default the training
-default ``firelite``). Every figure is steps per wall-clock second and per CPU-second (this
+default ``firelite``). ``before`` runs today's env; the code as it was when the throughput
+target was set is measured too, in the same run:
+
+* ``before@a5c726c``: that revision (``--before-rev``; the last commit before the faster loop)
+  exported with ``git archive`` into ``.bench/before-<rev>/`` and its own
+  ``benchmarks/train.py`` run there in a subprocess (after a short warm-up run that fills its
+  numba cache): its floor, ``base`` and ``vlm-final``, each its own env and loop (one env, the
+  compact CNN, one torch thread). Its ``vlm-final`` scores with the colour heuristic, that
+  code's only default: compare it with a run of this script with ``--scorer heuristic``.
+
+Every figure is steps per wall-clock second and per CPU-second (this
 process, its env processes and the server), and the ratio to the floor and to ``before`` of
 the same variant. The machine load is printed before and after: on a shared box wall-clock
 figures move with it, per-CPU-second ones much less.
@@ -32,16 +45,20 @@ median of each rate and of each round's ratio to ``before``: on a shared box one
 figures move by 10 % or more.
 
 Run: ``python benchmarks/train.py [--timesteps 4000] [--scorer firelite] [--shape 120]
-[--only before,after] [--repeat 3]``.
+[--only before,after] [--repeat 3] [--before-rev a5c726c|none]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import io
 import os
 import platform
+import re
+import subprocess
 import sys
+import tarfile
 import tempfile
 import time
 from collections.abc import Iterator
@@ -150,17 +167,71 @@ def bench_floor(cfg: TrainConfig, timesteps: int) -> dict[str, float]:
     return _learn(make_model(cfg, env, "cpu"), env, timesteps, 0)
 
 
-def _line(name: str, r: dict[str, float], results: dict[str, dict[str, float]]) -> str:
+#: The code as it was when the throughput target was set: the last commit before the faster loop.
+BEFORE_REV = "a5c726c"
+_REV_LINE = re.compile(r"^(dummy|base|vlm-final)\s*:\s*([\d.]+) steps/s wall,\s*([\d.]+) per CPU-s")
+
+
+def bench_revision(rev: str, timesteps: int) -> dict[str, dict[str, float]]:
+    """A revision's own ``benchmarks/train.py``, run from an export of it in a subprocess.
+
+    Returns ``{"floor@REV": rates, "before@REV/base": ..., "before@REV/vlm-final": ...}``.
+
+    Raises:
+        RuntimeError: When the revision cannot be exported or its benchmark fails.
+    """
+    tree = ROOT / ".bench" / f"before-{rev}"
+    script = tree / "benchmarks" / "train.py"
+    if not script.exists():
+        export = subprocess.run(
+            ["git", "-C", str(ROOT), "archive", "--format=tar", rev], capture_output=True
+        )
+        if export.returncode:
+            raise RuntimeError(f"git archive {rev}: {export.stderr.decode().strip()}")
+        tree.mkdir(parents=True, exist_ok=True)
+        with tarfile.open(fileobj=io.BytesIO(export.stdout)) as tar:
+            tar.extractall(tree, filter="data")
+    env = {**os.environ, "PYTHONPATH": str(tree)}  # its packages, not this checkout's
+    env.pop("NUMBA_CACHE_DIR", None)  # its own cache, under its tree
+    warm = ["--timesteps", "16", "--n-steps", "16", "--batch-size", "16", "--n-epochs", "1"]
+    out: dict[str, dict[str, float]] = {}
+    for argv in (warm, ["--timesteps", str(timesteps)]):
+        run = subprocess.run(
+            [sys.executable, str(script), *argv], cwd=tree, env=env, capture_output=True, text=True
+        )
+        if run.returncode:
+            tail = (run.stderr.strip().splitlines() or ["no output"])[-1]
+            raise RuntimeError(f"{rev}'s benchmarks/train.py failed: {tail}")
+    for text in run.stdout.splitlines():
+        m = _REV_LINE.match(text)
+        if m:
+            name = f"floor@{rev}" if m[1] == "dummy" else f"before@{rev}/{m[1]}"
+            out[name] = {"wall": float(m[2]), "cpu": float(m[3])}
+    if len(out) != 3:
+        raise RuntimeError(f"{rev}'s benchmarks/train.py printed no figures: {run.stdout!r}")
+    return out
+
+
+def _priors(name: str, rev: str) -> list[str]:
+    """The configurations an ``after`` line is compared with: ``before`` of its variant, and
+    the old revision's."""
+    if not name.startswith("after"):
+        return []
+    variant = name.rsplit("/", 1)[-1]
+    return [f"before/{variant}", f"before@{rev}/{variant}"]
+
+
+def _line(name: str, r: dict[str, float], results: dict[str, dict[str, float]], rev: str) -> str:
     line = f"{name:23s}: {r['wall']:6.1f} steps/s wall, {r['cpu']:6.1f} per CPU-s"
     if "floor" in results and not name.startswith("floor"):
         fl = results["floor"]
         line += f"; x{r['wall'] / fl['wall']:.2f} of the floor (wall)"
         line += f", x{r['cpu'] / fl['cpu']:.2f} (CPU)"
-    variant = name.rsplit("/", 1)[-1]
-    prior = results.get(f"before/{variant}")
-    if name.startswith("after") and prior is not None:
-        line += f"; x{r['wall'] / prior['wall']:.2f} of before (wall)"
-        line += f", x{r['cpu'] / prior['cpu']:.2f} (CPU)"
+    for key in _priors(name, rev):
+        prior = results.get(key)
+        if prior is not None:
+            line += f"; x{r['wall'] / prior['wall']:.2f} of {key.rsplit('/', 1)[0]} (wall)"
+            line += f", x{r['cpu'] / prior['cpu']:.2f} (CPU)"
     return line
 
 
@@ -171,36 +242,44 @@ def _round(
     after: TrainConfig,
     timesteps: int,
     pid: int,
+    rev: str | None,
 ) -> dict[str, dict[str, float]]:
     """One pass over the configurations, printing a line each; ``{name: rates}``."""
     results: dict[str, dict[str, float]] = {}
+    if rev is not None:
+        try:
+            for name, rates in bench_revision(rev, timesteps).items():
+                results[name] = rates
+                print(_line(name, rates, results, rev), flush=True)
+        except (OSError, RuntimeError) as exc:
+            print(f"before@{rev}: skipped ({exc})", flush=True)
     if "floor" in only:
         for name, cfg in (("floor", before), ("floor, after learner", after)):
             results[name] = bench_floor(cfg, timesteps)
-            print(_line(name, results[name], results), flush=True)
+            print(_line(name, results[name], results, str(rev)), flush=True)
     for variant in ("base", "vlm-final"):
         for name, cfg in configs.items():
             if name in only:
                 key = f"{name}/{variant}"
                 results[key] = bench_config(replace(cfg, variant=variant), timesteps, pid)
-                print(_line(key, results[key], results), flush=True)
+                print(_line(key, results[key], results, str(rev)), flush=True)
     return results
 
 
-def _medians(rounds: list[dict[str, dict[str, float]]]) -> None:
+def _medians(rounds: list[dict[str, dict[str, float]]], rev: str) -> None:
     """Median over rounds of each rate, and the median of each round's ratio to before."""
     print(f"median of {len(rounds)} rounds:")
     for name in rounds[0]:
         wall = float(np.median([r[name]["wall"] for r in rounds]))
         cpu = float(np.median([r[name]["cpu"] for r in rounds]))
         line = f"  {name:23s}: {wall:6.1f} steps/s wall, {cpu:6.1f} per CPU-s"
-        prior = f"before/{name.rsplit('/', 1)[-1]}"
-        if name.startswith("after") and prior in rounds[0]:
-            ratios = [r[name]["wall"] / r[prior]["wall"] for r in rounds]
-            cpu_ratios = [r[name]["cpu"] / r[prior]["cpu"] for r in rounds]
-            line += f"; x{np.median(ratios):.2f} of before (wall; rounds "
-            line += ", ".join(f"{x:.2f}" for x in ratios)
-            line += f"), x{np.median(cpu_ratios):.2f} (CPU)"
+        for prior in _priors(name, rev):
+            if all(prior in r for r in rounds):
+                ratios = [r[name]["wall"] / r[prior]["wall"] for r in rounds]
+                cpu_ratios = [r[name]["cpu"] / r[prior]["cpu"] for r in rounds]
+                line += f"; x{np.median(ratios):.2f} of {prior.rsplit('/', 1)[0]} (wall; rounds "
+                line += ", ".join(f"{x:.2f}" for x in ratios)
+                line += f"), x{np.median(cpu_ratios):.2f} (CPU)"
         print(line, flush=True)
 
 
@@ -213,13 +292,21 @@ def main() -> None:
     ap.add_argument("--twin", default="king_fire@latest")
     ap.add_argument("--task", type=int, default=2)
     ap.add_argument(
-        "--only", default="floor,before,after,after/subproc", help="configurations to run"
+        "--only",
+        default="before@REV,floor,before,after,after/dummy,after/subproc",
+        help="configurations to run",
     )
     ap.add_argument(
         "--repeat", type=int, default=1, help="rounds over every configuration (medians printed)"
     )
+    ap.add_argument(
+        "--before-rev",
+        default=BEFORE_REV,
+        help="the old revision measured as before@REV ('none': skip it)",
+    )
     args = ap.parse_args()
     only = set(args.only.split(","))
+    rev = None if args.before_rev == "none" or "before@REV" not in only else args.before_rev
     print(
         f"python {platform.python_version()}, torch {torch.__version__}, {os.cpu_count()} CPUs, "
         f"load {_load()}; PPO n_steps 2000, batch 400, 20 epochs; {args.timesteps} timesteps "
@@ -240,16 +327,20 @@ def main() -> None:
             max_episode_steps=4000,
         )
         before = replace(common, extractor="compact", torch_threads=1, n_envs=1, vec="dummy")
-        after = replace(common, extractor="lean", torch_threads=2, n_envs=4, vec="dummy")
-        subproc = replace(after, vec="subproc")
-        configs = {"before": before, "after": after, "after/subproc": subproc}
+        after = replace(common, extractor="lean", torch_threads=2, n_envs=4, vec="thread")
+        configs = {
+            "before": before,
+            "after": after,
+            "after/dummy": replace(after, vec="dummy"),
+            "after/subproc": replace(after, vec="subproc"),
+        }
         rounds: list[dict[str, dict[str, float]]] = []
         for k in range(args.repeat):
             if args.repeat > 1:
                 print(f"round {k + 1} of {args.repeat} (load {_load()})", flush=True)
-            rounds.append(_round(only, configs, before, after, args.timesteps, pid))
+            rounds.append(_round(only, configs, before, after, args.timesteps, pid, rev))
         if args.repeat > 1:
-            _medians(rounds)
+            _medians(rounds, str(rev))
     print(f"load after: {_load()}")
 
 

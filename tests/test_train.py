@@ -201,6 +201,39 @@ def test_same_seed_same_curve_on_cpu(server: str, tmp_path: Path) -> None:
         np.testing.assert_array_equal(pa, pb)
 
 
+def test_update_split_over_threads_gives_the_same_curve_twice(
+    server: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With minibatches big enough to split (the paper's 400 in practice), PPO's update runs
+    the extractor's halves on two threads, and two runs with one seed still agree bit for bit."""
+    from agent.rl import policies
+    from agent.rl.config import PPOHyperparams
+
+    calls = []
+    real = policies._PartsOnThreads.apply
+    monkeypatch.setattr(
+        policies._PartsOnThreads, "apply", lambda *a: calls.append(a[3]) or real(*a)
+    )
+    ppo = PPOHyperparams(n_steps=128, batch_size=64, n_epochs=1)
+    cfg = tiny_config(
+        server, tmp_path / "a", ppo=ppo, timesteps=128, extractor="lean", n_envs=2, vec="thread",
+        eval_every=0, checkpoint_every=0, torch_threads=2,
+    )  # fmt: skip
+    threads = torch.get_num_threads()
+    try:
+        train(cfg)
+        assert calls
+        assert set(calls) == {2}  # two parts per minibatch
+        train(replace(cfg, out_dir=tmp_path / "b"))
+    finally:
+        torch.set_num_threads(threads)
+    assert _curve(tmp_path / "a") == _curve(tmp_path / "b")
+    for pa, pb in zip(
+        _params(tmp_path / "a" / "final.zip"), _params(tmp_path / "b" / "final.zip"), strict=True
+    ):
+        np.testing.assert_array_equal(pa, pb)
+
+
 def test_resume_continues_from_the_latest_checkpoint(server: str, tmp_path: Path) -> None:
     out = tmp_path / "run"
     first = train(tiny_config(server, out, timesteps=32, eval_every=0))
@@ -426,6 +459,67 @@ def _multiply_adds(net: torch.nn.Module, obs: dict[str, torch.Tensor]) -> int:
     return total[0]
 
 
+def test_extractor_splits_a_big_minibatch_over_one_thread_workers() -> None:
+    """PPO's update (gradients on, two torch threads, a big batch) runs the extractor on two
+    one-thread workers, one half each: the features are the one-piece ones, the gradient is
+    their sum up to rounding and the same bits every time; small or gradient-free calls run
+    in one piece on the caller."""
+    import threading
+
+    from gymnasium import spaces
+
+    from agent.rl.policies import SPLIT_MIN_BATCH, LeanExtractor
+
+    img = spaces.Box(0, 255, (3, 64, 64), np.uint8)
+    space = spaces.Dict({"top": img, "angled": img, "state": spaces.Box(-1.0, 1.0, (10,))})
+    torch.manual_seed(0)
+    net = LeanExtractor(space)
+    head = torch.nn.Linear(net.features_dim, 7)
+    gen = torch.Generator().manual_seed(1)
+    batch = 2 * SPLIT_MIN_BATCH
+    obs = {
+        k: torch.randint(0, 256, (batch, 3, 64, 64), generator=gen).float()
+        for k in ("top", "angled")
+    }
+    obs["state"] = torch.randn(batch, 10, generator=gen)
+    seen: list[tuple[str, int, int]] = []
+    net.branches["top"].register_forward_hook(
+        lambda _m, inp, _o: seen.append(
+            (threading.current_thread().name, torch.get_num_threads(), inp[0].shape[0])
+        )
+    )
+
+    def run(threads: int, rows: int = batch) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        torch.set_num_threads(threads)
+        net.zero_grad()
+        part = {k: v[:rows] for k, v in obs.items()}
+        feats = net(part)
+        (head(feats) ** 2).mean().backward()
+        return feats.detach(), [p.grad.clone() for p in net.parameters()]
+
+    threads = torch.get_num_threads()
+    try:
+        whole, whole_grads = run(1)
+        assert seen == [("MainThread", 1, batch)]
+        seen.clear()
+        split, split_grads = run(2)
+        assert [(t, rows) for _, t, rows in seen] == [(1, SPLIT_MIN_BATCH)] * 2  # two halves
+        assert all(name.startswith("firetwin-learner2") for name, _, _ in seen)
+        assert torch.get_num_threads() == 2  # the caller keeps its threads
+        _, again_grads = run(2)
+        np.testing.assert_array_equal(split, whole)  # a sample's features do not see the split
+        for a, b, c in zip(whole_grads, split_grads, again_grads, strict=True):
+            np.testing.assert_allclose(b, a, rtol=1e-4, atol=1e-5 * float(a.abs().max()))
+            np.testing.assert_array_equal(b, c)
+        seen.clear()
+        run(2, rows=SPLIT_MIN_BATCH - 1)  # too small to split
+        with torch.no_grad():
+            net(obs)  # a rollout call
+        assert [name for name, _, _ in seen] == ["MainThread", "MainThread"]
+    finally:
+        torch.set_num_threads(threads)
+
+
 def test_policy_rollout_calls_run_on_one_thread_and_match_sb3() -> None:
     from gymnasium import spaces
     from stable_baselines3.common.policies import MultiInputActorCriticPolicy
@@ -470,14 +564,103 @@ def test_vec_auto_steps_envs_in_processes_only_with_cores_to_spare(
     cfg = TrainConfig(server_url="http://x", twin="t@1.0.0", out_dir=Path("run"))
     assert cfg.vec == "auto"
     assert cfg.n_envs == 4
+    assert cfg.torch_threads == 2
     monkeypatch.setattr(config.os, "cpu_count", lambda: 2)
-    assert cfg.resolved_vec == "dummy"  # 2 cores: processes cost more than they give
+    assert cfg.resolved_vec == "thread"  # 2 cores: processes cost more than they give
+    assert replace(cfg, torch_threads=1).resolved_vec == "dummy"  # one thread: one at a time
+    assert replace(cfg, n_envs=1).resolved_vec == "dummy"
     monkeypatch.setattr(config.os, "cpu_count", lambda: 16)
     assert cfg.resolved_vec == "subproc"
-    assert replace(cfg, n_envs=16).resolved_vec == "dummy"
+    assert replace(cfg, n_envs=16).resolved_vec == "thread"
     monkeypatch.setattr(config.os, "cpu_count", lambda: None)
-    assert cfg.resolved_vec == "dummy"
-    for explicit in ("dummy", "subproc"):
+    assert cfg.resolved_vec == "thread"
+    for explicit in ("dummy", "thread", "subproc"):
         assert replace(cfg, vec=explicit).resolved_vec == explicit
-    with pytest.raises(ConfigError, match="--vec 'threads' must be 'auto', 'dummy' or 'subproc'"):
+    with pytest.raises(
+        ConfigError, match="--vec 'threads' must be one of auto, dummy, thread, subproc"
+    ):
         replace(cfg, vec="threads").validate()
+
+
+def test_thread_vec_env_steps_the_envs_at_once_with_dummy_vec_envs_results(server: str) -> None:
+    """Four envs stepped on two threads give SB3's sequential results, bit for bit, resets and
+    terminal observations included; each thread renders and runs torch on one thread and the
+    caller keeps its own torch threads."""
+    import threading
+
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agent.render import renderer
+    from agent.rl.train import make_vec_env
+    from agent.rl.vec import ThreadVecEnv
+
+    threads = torch.get_num_threads()
+    render_threads = renderer.get_num_threads()
+    torch.set_num_threads(2)
+    renderer.set_num_threads(2)
+    seen: dict[str, tuple[int, int]] = {}
+    real_render = FireTwinTrackEnv._render
+
+    def spy(self: Any, *args: Any) -> Any:
+        name = threading.current_thread().name
+        seen[name] = (torch.get_num_threads(), renderer.get_num_threads())
+        return real_render(self, *args)
+
+    cfg = tiny_config(server, Path("unused"), n_envs=4, max_episode_steps=7, torch_threads=2)
+    envs = {}
+    try:
+        for vec in ("dummy", "thread"):
+            envs[vec] = make_vec_env(replace(cfg, vec=vec))
+        assert type(envs["dummy"]) is DummyVecEnv
+        assert isinstance(envs["thread"], ThreadVecEnv)
+        assert envs["thread"].n_threads == 2
+        assert torch.get_num_threads() == 2  # the pool's threads took one; the caller keeps two
+        runs: dict[str, list[Any]] = {}
+        for vec, env in envs.items():
+            env.seed(3)
+            steps = [env.reset()]
+            actions = np.random.default_rng(0).integers(0, 7, (16, 4))
+            with pytest.MonkeyPatch.context() as mp:
+                mp.setattr(FireTwinTrackEnv, "_render", spy)
+                steps += [env.step(a) for a in actions]
+            runs[vec] = steps
+        pool = {k: v for k, v in seen.items() if k.startswith("firetwin-env")}
+        assert len(pool) == 2
+        assert set(pool.values()) == {(1, 1)}
+        assert seen[threading.current_thread().name] == (2, 2)  # the dummy run, on this thread
+        dones = 0
+        for a, b in zip(runs["dummy"], runs["thread"], strict=True):
+            a, b = (a, b) if isinstance(a, tuple) else ((a,), (b,))
+            for key in a[0]:
+                np.testing.assert_array_equal(a[0][key], b[0][key])
+            if len(a) > 1:
+                np.testing.assert_array_equal(a[1], b[1])  # rewards
+                np.testing.assert_array_equal(a[2], b[2])  # dones
+                dones += int(a[2].sum())
+                for ia, ib in zip(a[3], b[3], strict=True):
+                    assert ia.keys() == ib.keys()
+                    if "terminal_observation" in ia:
+                        for key in ia["terminal_observation"]:
+                            np.testing.assert_array_equal(
+                                ia["terminal_observation"][key], ib["terminal_observation"][key]
+                            )
+                    assert ia.get("phi") == ib.get("phi")
+        assert dones >= 4  # 7-step episodes: every env reset inside step at least once
+    finally:
+        for env in envs.values():
+            env.close()
+        torch.set_num_threads(threads)
+        renderer.set_num_threads(render_threads)
+
+
+def test_thread_vec_env_raises_an_envs_error_in_the_caller(server: str) -> None:
+    from agent.rl.vec import ThreadVecEnv
+
+    cfg = tiny_config(server, Path("unused"), n_envs=2)
+    env = ThreadVecEnv([make_env(cfg, 5)] * 2, n_threads=2)
+    try:
+        env.reset()
+        with pytest.raises(Exception, match="not in Discrete"):
+            env.step(np.array([0, 99]))
+    finally:
+        env.close()

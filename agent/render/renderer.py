@@ -41,7 +41,8 @@ Threads: the pixel kernel releases the GIL, so with :func:`set_num_threads` (2) 
 renders the odd rows of both views on a worker thread while the caller renders the even rows
 (the two images are the ones one thread makes, bit for bit). The default is one thread: a
 process that shares its cores with others (a Dask worker, an env process) gains nothing from a
-second.
+second. ``set_num_threads(n, this_thread=True)`` sets it for the calling thread only (the
+threads of :class:`agent.rl.vec.ThreadVecEnv`, which render several envs at once).
 """
 
 from __future__ import annotations
@@ -408,12 +409,18 @@ class ViewPair:
 
 
 _threads = 1
+_this_thread = threading.local()  # .threads: a calling thread's own setting
 _pool: ThreadPoolExecutor | None = None
 _pool_lock = threading.Lock()
 
 
-def set_num_threads(n: int) -> None:
-    """Render :func:`render_pair`'s two views on ``min(n, 2)`` threads (per process).
+def set_num_threads(n: int, *, this_thread: bool = False) -> None:
+    """Render :func:`render_pair`'s two views on ``min(n, 2)`` threads.
+
+    Args:
+        n: Threads (1 or 2; more count as 2).
+        this_thread: Set it for calls from the calling thread only (which then ignore the
+            process's setting); otherwise for the whole process.
 
     Raises:
         ConfigError: For ``n < 1``.
@@ -421,12 +428,15 @@ def set_num_threads(n: int) -> None:
     global _threads
     if int(n) < 1:
         raise ConfigError(f"render threads must be >= 1, got {n}")
-    _threads = min(int(n), 2)
+    if this_thread:
+        _this_thread.threads = min(int(n), 2)
+    else:
+        _threads = min(int(n), 2)
 
 
 def get_num_threads() -> int:
-    """Threads :func:`render_pair` uses (1 or 2)."""
-    return _threads
+    """Threads :func:`render_pair` uses when called from this thread (1 or 2)."""
+    return int(getattr(_this_thread, "threads", _threads))
 
 
 def _worker() -> ThreadPoolExecutor:
@@ -502,7 +512,7 @@ def render_pair(
     smoke, box = _prepare_smoke(scene, smoke_kg_m2)
     t = _checked_time(t_s)
     jobs = tuple(_view_job(scene, c, t, smoke, box, lighting) for c in (top_cam, angled_cam))
-    if _threads > 1:  # odd rows of both views on the worker, even ones here: balanced
+    if get_num_threads() > 1:  # odd rows of both views on the worker, even ones here
         odd = _worker().submit(_render_rows, jobs, 1, 2)
         _render_rows(jobs, 0, 2)
         odd.result()

@@ -23,7 +23,7 @@ __all__ = ["EXTRACTORS", "VEC_ENVS", "PPOHyperparams", "TrainConfig"]
 #: Feature extractors (``agent.rl.policies.policy_kwargs``).
 EXTRACTORS = ("lean", "compact", "nature")
 #: Vectorised-env kinds: chosen by the core count, in-process sequential, or one process per env.
-VEC_ENVS = ("auto", "dummy", "subproc")
+VEC_ENVS = ("auto", "dummy", "thread", "subproc")
 
 
 @dataclass(frozen=True)
@@ -71,10 +71,12 @@ class TrainConfig:
         max_episode_steps: Episode length (the paper's 4000).
         n_envs: Envs collecting the rollout together (the policy acts on all of them in one
             forward pass).
-        vec: ``"subproc"`` (one process per env: the envs step in parallel), ``"dummy"``
-            (in-process, one after the other, one shared scorer) or ``"auto"`` (the default:
-            ``subproc`` when the machine has more cores than ``n_envs``, else ``dummy``; on 2
-            cores the processes cost more than they give, docs/results.md).
+        vec: ``"subproc"`` (one process per env: the envs step in parallel), ``"thread"``
+            (in-process, stepped on ``torch_threads`` threads at once, one shared scorer:
+            :class:`agent.rl.vec.ThreadVecEnv`), ``"dummy"`` (in-process, one after the
+            other) or ``"auto"`` (the default: ``subproc`` when the machine has more cores
+            than ``n_envs``, else ``thread`` with two or more torch threads, else ``dummy``;
+            on 2 cores the processes cost more than they give, docs/results.md).
         device: ``"auto"`` (CUDA when present), ``"cpu"``, ``"cuda"``.
         extractor: ``"lean"`` (default), ``"compact"`` (:mod:`agent.rl.policies`) or
             ``"nature"`` (SB3's NatureCNN).
@@ -123,10 +125,14 @@ class TrainConfig:
 
     @property
     def resolved_vec(self) -> str:
-        """``dummy`` or ``subproc``: ``auto`` resolved by this machine's core count."""
+        """``dummy``, ``thread`` or ``subproc``: ``auto`` resolved by this machine's cores."""
         if self.vec != "auto":
             return self.vec
-        return "subproc" if (os.cpu_count() or 1) > self.n_envs else "dummy"
+        if self.n_envs == 1:
+            return "dummy"
+        if (os.cpu_count() or 1) > self.n_envs:
+            return "subproc"
+        return "thread" if self.torch_threads > 1 else "dummy"
 
     @property
     def resolved_shaping_gamma(self) -> float:
@@ -153,7 +159,7 @@ class TrainConfig:
         if self.scorer not in SCORERS:
             raise ConfigError(f"--scorer {self.scorer!r} is not one of {', '.join(SCORERS)}")
         if self.vec not in VEC_ENVS:
-            raise ConfigError(f"--vec {self.vec!r} must be 'auto', 'dummy' or 'subproc'")
+            raise ConfigError(f"--vec {self.vec!r} must be one of {', '.join(VEC_ENVS)}")
         if not self.prompt.strip():
             raise ConfigError("--prompt is empty: give P1..P4 or a text")
         if self.shaping_gamma is not None and not 0.0 < self.shaping_gamma <= 1.0:

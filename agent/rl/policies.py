@@ -27,9 +27,8 @@ costs more than it saves on a batch that small; the update keeps the learner's t
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
-from typing import Any
+from collections.abc import Sequence
+from typing import Any, cast
 
 import torch
 from gymnasium import spaces
@@ -38,8 +37,15 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 from agent.rl.config import EXTRACTORS
+from agent.rl.threads import inference_threads, shared_pool
 
-__all__ = ["CompactExtractor", "FireTwinPolicy", "LeanExtractor", "policy_kwargs"]
+__all__ = [
+    "SPLIT_MIN_BATCH",
+    "CompactExtractor",
+    "FireTwinPolicy",
+    "LeanExtractor",
+    "policy_kwargs",
+]
 
 
 class CompactExtractor(BaseFeaturesExtractor):
@@ -88,12 +94,83 @@ class CompactExtractor(BaseFeaturesExtractor):
         ]
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Concatenated features, ``(batch, features_dim)``."""
+        """Concatenated features, ``(batch, features_dim)``.
+
+        With gradients recorded on the CPU with ``n >= 2`` torch threads and a batch of at
+        least :data:`SPLIT_MIN_BATCH` (PPO's update), the batch is cut into ``n`` parts (of at
+        least half that each) whose forward and backward passes run at once on one-thread
+        workers (:class:`_PartsOnThreads`); otherwise in one piece here.
+        """
+        first = next(iter(observations.values()))
+        n = min(torch.get_num_threads(), first.shape[0] // (SPLIT_MIN_BATCH // 2))
+        if n > 1 and torch.is_grad_enabled() and first.device.type == "cpu":
+            keys = list(observations)
+            params = [p for p in self.parameters() if p.requires_grad]
+            inputs = (observations[k] for k in keys)
+            out = _PartsOnThreads.apply(self, keys, len(params), n, *params, *inputs)  # type: ignore[no-untyped-call]
+            return cast(torch.Tensor, out)
+        return self._features(observations)
+
+    def _features(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
         parts = [self.branches[k](observations[k]) for k in self._image_keys]
         if self._vector_keys:
             vec = torch.cat([observations[k].float() for k in self._vector_keys], dim=1)
             parts.append(self.branches["_vector"](vec))
         return torch.cat(parts, dim=1)
+
+
+#: Smallest batch whose forward and backward passes are split over the learner's threads.
+SPLIT_MIN_BATCH = 64
+
+
+class _PartsOnThreads(torch.autograd.Function):
+    """An extractor's forward and backward over ``n`` parts of the batch, one thread each.
+
+    Forward: each worker builds the graph of its part (rows ``lo:hi``); the outputs are
+    concatenated. Backward: each worker takes the gradient of its part's output with respect
+    to the parameters, and the parts' gradients are summed here in part order. The result is
+    the one-piece gradient up to float rounding, and the same bits on every run. On two cores
+    two one-thread halves at once run these small convolutions faster than one piece on two
+    OpenMP threads (``benchmarks/train.py`` measures the whole loop).
+    """
+
+    @staticmethod
+    def forward(
+        ctx: Any, module: CompactExtractor, keys: list[str], n_params: int, n: int, *tensors: Any
+    ) -> torch.Tensor:
+        params, inputs = tensors[:n_params], tensors[n_params:]
+        batch = inputs[0].shape[0]
+        bounds = [(batch * i // n, batch * (i + 1) // n) for i in range(n)]
+
+        def run(bound: tuple[int, int]) -> torch.Tensor:
+            lo, hi = bound
+            with torch.enable_grad():
+                return module._features({k: x[lo:hi] for k, x in zip(keys, inputs, strict=True)})
+
+        outs = list(shared_pool(n).map(run, bounds))
+        ctx.parts = (outs, params, bounds, n)
+        return torch.cat([o.detach() for o in outs])
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[Any, ...]:
+        outs, params, bounds, n = ctx.parts
+        ctx.parts = None
+
+        def run(i: int) -> Sequence[torch.Tensor | None]:
+            lo, hi = bounds[i]
+            return tuple(torch.autograd.grad(outs[i], params, grad[lo:hi], allow_unused=True))
+
+        per_part = list(shared_pool(n).map(run, range(n)))
+        total: list[torch.Tensor | None] = []
+        for grads in zip(*per_part, strict=True):
+            acc = None
+            for g in grads:  # in part order: the same sum on every run
+                if g is not None:
+                    acc = g if acc is None else acc + g
+            total.append(acc)
+        n_inputs = len(ctx.needs_input_grad) - 4 - len(params)
+        return (None, None, None, None, *total, *([None] * n_inputs))
 
 
 class LeanExtractor(CompactExtractor):
@@ -127,20 +204,6 @@ class LeanExtractor(CompactExtractor):
         ]
 
 
-@contextlib.contextmanager
-def _inference_threads(n: int) -> Iterator[None]:
-    """At most ``n`` torch threads inside, when no gradient is being recorded."""
-    before = torch.get_num_threads()
-    if torch.is_grad_enabled() or before <= n:
-        yield
-        return
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
 class FireTwinPolicy(MultiInputActorCriticPolicy):
     """``MultiInputActorCriticPolicy`` whose gradient-free calls run on one torch thread.
 
@@ -153,16 +216,16 @@ class FireTwinPolicy(MultiInputActorCriticPolicy):
 
     def forward(self, obs: Any, deterministic: bool = False) -> Any:
         """SB3's forward (actions, values, log-probabilities) on ``inference_threads``."""
-        with _inference_threads(self.inference_threads):
+        with inference_threads(self.inference_threads):
             return super().forward(obs, deterministic)
 
     def predict_values(self, obs: Any) -> torch.Tensor:
         """SB3's value estimate on ``inference_threads``."""
-        with _inference_threads(self.inference_threads):
+        with inference_threads(self.inference_threads):
             return super().predict_values(obs)
 
     def _predict(self, observation: Any, deterministic: bool = False) -> torch.Tensor:
-        with _inference_threads(self.inference_threads):
+        with inference_threads(self.inference_threads):
             return super()._predict(observation, deterministic)
 
 

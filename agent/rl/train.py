@@ -23,7 +23,8 @@ update with one env); with ``n_envs`` envs each collects ``n_steps / n_envs``, s
 the same batch whatever the parallelism.
 
 Determinism: with one seed, ``vec="dummy"`` and the CPU device, two runs give the same curve
-(tested). ``SubprocVecEnv`` is deterministic as well (each env is seeded ``seed + i``), but GPU
+(tested); ``vec="thread"`` steps the envs to ``DummyVecEnv``'s results bit for bit (tested).
+``SubprocVecEnv`` is deterministic as well (each env is seeded ``seed + i``), but GPU
 updates are not bit-reproducible. A resumed run continues the policy, optimiser and step count,
 not the envs' random state.
 """
@@ -184,11 +185,13 @@ def make_vec_env(cfg: TrainConfig, monitor_dir: Path | None = None, append: bool
     """The run's training envs: ``n_envs`` of them, in this process or one process each.
 
     Args:
-        cfg: The run (``n_envs``, ``vec``).
+        cfg: The run (``n_envs``, ``vec``; ``torch_threads`` threads step ``vec="thread"``).
         monitor_dir: Folder of the per-env monitor CSVs (``None``: no files).
         append: Keep existing monitor files (a resumed run).
     """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    from agent.rl.vec import ThreadVecEnv
 
     factories = [
         make_env(
@@ -201,6 +204,8 @@ def make_vec_env(cfg: TrainConfig, monitor_dir: Path | None = None, append: bool
     ]
     if cfg.resolved_vec == "subproc" and cfg.n_envs > 1:
         return SubprocVecEnv(factories, start_method="forkserver")
+    if cfg.resolved_vec == "thread" and cfg.n_envs > 1 and cfg.torch_threads > 1:
+        return ThreadVecEnv(factories, cfg.torch_threads)
     return DummyVecEnv(factories)
 
 
