@@ -77,7 +77,7 @@ import torch  # noqa: E402
 from gymnasium import spaces  # noqa: E402
 
 from agent.rl.config import PPOHyperparams, TrainConfig  # noqa: E402
-from agent.rl.train import configure_threads, make_model, make_vec_env  # noqa: E402
+from agent.rl.train import configure_threads, make_env, make_model, make_vec_env  # noqa: E402
 
 
 class DummyTrackEnv(gym.Env):  # type: ignore[type-arg,unused-ignore]
@@ -334,6 +334,9 @@ def main() -> None:
             "after/dummy": replace(after, vec="dummy"),
             "after/subproc": replace(after, vec="subproc"),
         }
+        warm = make_env(replace(common, variant="vlm-final"), 8)()  # before any timing: the
+        warm.reset(seed=0)  # scorer's weights and text tower, the render kernels
+        warm.close()
         rounds: list[dict[str, dict[str, float]]] = []
         for k in range(args.repeat):
             if args.repeat > 1:

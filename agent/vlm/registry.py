@@ -135,9 +135,12 @@ _SHARED: dict[tuple[str, str | None, str], Scorer] = {}
 def shared_scorer(name: str, model: str | Path | None = None, device: str = "cpu") -> Scorer:
     """One scorer per process and (name, weights, device), made on first use.
 
-    The envs of a process step one after the other, so they can share a scorer (and its
-    prompt cache); a long-lived worker loads the weights once instead of once per episode.
-    Only for the stateless scorers :func:`make_scorer` builds without normalisation.
+    The envs of a process share it (and its prompt cache): its forward keeps no state, so
+    envs stepped one after the other or at once on threads (:class:`agent.rl.vec.ThreadVecEnv`,
+    whose envs fill the prompt cache at their first reset, before the threads start) get what a
+    scorer of their own would give; a long-lived worker loads the weights once instead of once
+    per episode. Only for the stateless scorers :func:`make_scorer` builds without
+    normalisation.
     """
     key = (name, None if model is None else str(model), device)
     found = _SHARED.get(key)
