@@ -31,12 +31,13 @@ target was set is measured too, in the same run:
 * ``before@a5c726c``: that revision (``--before-rev``; the last commit before the faster loop)
   exported with ``git archive`` into ``.bench/before-<rev>/`` and its own
   ``benchmarks/train.py`` run there in a subprocess (after a short warm-up run that fills its
-  numba cache): its floor, ``base`` and ``vlm-final``, each its own env and loop (one env, the
-  compact CNN, one torch thread). Its ``vlm-final`` scores with the colour heuristic, that
-  code's only default: compare it with a run of this script with ``--scorer heuristic``.
+  numba cache, when that cache is not there yet): its floor, ``base`` and ``vlm-final``, each
+  its own env and loop (one env, the compact CNN, one torch thread). Its ``vlm-final``
+  scores with the colour heuristic, that code's only default: compare it with a run of this
+  script with ``--scorer heuristic``.
 
-Every figure is steps per wall-clock second and per CPU-second (this
-process, its env processes and the server), and the ratio to the floor and to ``before`` of
+Every figure is steps per wall-clock second and per CPU-second (this process, its env
+processes and the server), and the ratio to the floor and to ``before`` of
 the same variant. The machine load is printed before and after: on a shared box wall-clock
 figures move with it, per-CPU-second ones much less.
 
@@ -194,8 +195,11 @@ def bench_revision(rev: str, timesteps: int) -> dict[str, dict[str, float]]:
     env = {**os.environ, "PYTHONPATH": str(tree)}  # its packages, not this checkout's
     env.pop("NUMBA_CACHE_DIR", None)  # its own cache, under its tree
     warm = ["--timesteps", "16", "--n-steps", "16", "--batch-size", "16", "--n-epochs", "1"]
+    runs = [["--timesteps", str(timesteps)]]
+    if not (tree / ".numba_cache").is_dir():  # its kernels compiled once, outside the timing
+        runs.insert(0, warm)
     out: dict[str, dict[str, float]] = {}
-    for argv in (warm, ["--timesteps", str(timesteps)]):
+    for argv in runs:
         run = subprocess.run(
             [sys.executable, str(script), *argv], cwd=tree, env=env, capture_output=True, text=True
         )

@@ -125,14 +125,17 @@ class TrainConfig:
 
     @property
     def resolved_vec(self) -> str:
-        """``dummy``, ``thread`` or ``subproc``: ``auto`` resolved by this machine's cores."""
-        if self.vec != "auto":
-            return self.vec
+        """The vectorised env the run uses: ``dummy``, ``thread`` or ``subproc``.
+
+        ``auto`` is resolved by this machine's cores; one env is always ``dummy``, and
+        ``thread`` with one torch thread is ``dummy`` (one thread steps one env at a time).
+        """
         if self.n_envs == 1:
             return "dummy"
-        if (os.cpu_count() or 1) > self.n_envs:
-            return "subproc"
-        return "thread" if self.torch_threads > 1 else "dummy"
+        vec = self.vec
+        if vec == "auto":
+            vec = "subproc" if (os.cpu_count() or 1) > self.n_envs else "thread"
+        return "dummy" if vec == "thread" and self.torch_threads < 2 else vec
 
     @property
     def resolved_shaping_gamma(self) -> float:

@@ -155,7 +155,7 @@ def make_env(
     from stable_baselines3.common.monitor import Monitor
 
     def _init() -> gym.Env[Any, Any]:
-        if cfg.resolved_vec == "subproc" and cfg.n_envs > 1:
+        if cfg.resolved_vec == "subproc":
             configure_threads(1)  # an env process: the scorer's forward on one thread
         env: gym.Env[Any, Any] = FireTwinTrackEnv(
             cfg.server_url,
@@ -202,9 +202,10 @@ def make_vec_env(cfg: TrainConfig, monitor_dir: Path | None = None, append: bool
         )
         for i in range(cfg.n_envs)
     ]
-    if cfg.resolved_vec == "subproc" and cfg.n_envs > 1:
+    vec = cfg.resolved_vec
+    if vec == "subproc":
         return SubprocVecEnv(factories, start_method="forkserver")
-    if cfg.resolved_vec == "thread" and cfg.n_envs > 1 and cfg.torch_threads > 1:
+    if vec == "thread":
         return ThreadVecEnv(factories, cfg.torch_threads)
     return DummyVecEnv(factories)
 
