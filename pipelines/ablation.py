@@ -126,6 +126,9 @@ class AblationConfig:
         n_envs: Envs per training rollout (one policy forward for all of them).
         vec: ``dummy`` (the envs in the worker's process: the workers already share the
             cores) or ``subproc``.
+        sampled_tasks: Tasks (of ``tasks``) on which every checkpoint also flies with each
+            action sampled from its policy's distribution (method ``<variant>-sampled``,
+            seeded per episode), beside the most-likely-action episodes.
     """
 
     twins_dir: Path
@@ -156,6 +159,7 @@ class AblationConfig:
     torch_threads: int = 1
     n_envs: int = 4
     vec: str = "dummy"
+    sampled_tasks: tuple[int, ...] = ()
 
     def validate(self) -> None:
         """Check the settings.
@@ -179,6 +183,12 @@ class AblationConfig:
             raise PipelineError("tasks are 1..5")
         if "@" not in self.twin:
             raise PipelineError(f"--twin {self.twin!r}: give ID@VERSION (latest allowed)")
+        bad_tasks = [t for t in self.sampled_tasks if t not in self.tasks]
+        if bad_tasks:
+            raise PipelineError(
+                f"--sampled-tasks {','.join(map(str, bad_tasks))}: not among the evaluated "
+                f"--tasks {','.join(map(str, self.tasks))}"
+            )
 
 
 @dataclass(frozen=True)
@@ -258,6 +268,7 @@ class EvalUnit:
         run: Run index in the tables (``seed index x n_spawns + spawn`` for a checkpoint).
         train_unit: The training unit (``None`` for a baseline).
         seed_index: The training seed index (0 for a baseline).
+        sampled: The policy samples its actions (``eval-...-sampled`` units).
     """
 
     unit_id: str
@@ -270,6 +281,7 @@ class EvalUnit:
     run: int
     train_unit: str | None = None
     seed_index: int = 0
+    sampled: bool = False
 
 
 @dataclass(frozen=True)
@@ -406,23 +418,26 @@ def plan_ablation(cfg: AblationConfig) -> AblationPlan:
             train.append(TrainUnit(unit_id, key, variant, i, seed, cfg.out_dir / "runs" / unit_id))
             for task in cfg.tasks:
                 for spawn in range(cfg.n_spawns):
-                    ekey = stable_key(
-                        {"kind": "eval", "train": key, "task": task, "spawn": spawn, **episode}
-                    )
-                    evals.append(
-                        EvalUnit(
-                            f"eval-{variant}-s{i}-t{task}-p{spawn}",
-                            "eval",
-                            ekey,
-                            variant,
-                            variant,
-                            task,
-                            spawn,
-                            i * cfg.n_spawns + spawn,
-                            unit_id,
-                            i,
+                    for sampled in (False, True) if task in cfg.sampled_tasks else (False,):
+                        material = {"kind": "eval", "train": key, "task": task, "spawn": spawn}
+                        if sampled:  # the most-likely-action units keep their keys
+                            material["actions"] = "sampled"
+                        suffix = "-sampled" if sampled else ""
+                        evals.append(
+                            EvalUnit(
+                                f"eval-{variant}-s{i}-t{task}-p{spawn}{suffix}",
+                                "eval",
+                                stable_key({**material, **episode}),
+                                variant + suffix,
+                                variant,
+                                task,
+                                spawn,
+                                i * cfg.n_spawns + spawn,
+                                unit_id,
+                                i,
+                                sampled,
+                            )
                         )
-                    )
     for name in cfg.baselines:
         for task in cfg.tasks:
             for spawn in range(cfg.n_spawns):
@@ -641,7 +656,12 @@ def run_eval_unit(
                 why = "missing" if train is None else train.error
                 raise PipelineError(f"upstream training {unit.train_unit} failed: {why}")
             model, _meta = load_policy(Path(train.result["checkpoint"]), device="cpu")
-            controller: Any = PPOController(model, label=unit.method)
+            controller: Any = PPOController(
+                model,
+                label=unit.method,
+                deterministic=not unit.sampled,
+                seed=seeds.reset_seed + unit.spawn,
+            )
         else:
             controller = make_baseline(unit.method)
         env = _env(cfg, seeds, _url(servers), unit.task, unit.variant)
@@ -1015,6 +1035,14 @@ def results_section(out_dir: Path, command: str = "") -> str:
         f"- Evaluation: {cfg['n_spawns']} spawn points per task (the same for every method), "
         f"{cfg['eval_max_steps']}-step episodes; baselines "
         + (", ".join(cfg["baselines"]) or "none")
+        + "; a policy flies its most likely action"
+        + (
+            f", and as `<variant>-sampled` on task(s) "
+            f"{', '.join(map(str, cfg['sampled_tasks']))} each action drawn from its "
+            "distribution (seeded per episode)"
+            if cfg.get("sampled_tasks")
+            else ""
+        )
         + ".",
         f"- Units: {len(train)} trainings ({train_s / 3600:.2f} unit-hours), {len(episodes)} "
         f"episodes ({eval_s / 3600:.2f} unit-hours)"

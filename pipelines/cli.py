@@ -236,6 +236,13 @@ def _tasks(text: str) -> tuple[int, ...]:
 @click.option("--checkpoint-every", type=click.IntRange(min=0), default=20_000, show_default=True)
 @click.option("--device", default="auto", show_default=True, help="auto, cpu or cuda.")
 @click.option("--no-tensorboard", is_flag=True, help="No TensorBoard logs.")
+@click.option(
+    "--sampled-tasks",
+    default="none",
+    show_default=True,
+    help="Tasks (1..5, list, all, none) where every checkpoint also flies sampling its "
+    "actions (method <variant>-sampled).",
+)
 @cluster_options
 @_handle_errors
 def ablation(
@@ -267,6 +274,7 @@ def ablation(
     checkpoint_every: int,
     device: str,
     no_tensorboard: bool,
+    sampled_tasks: str,
     scheduler: str | None,
     scheduler_file: str | None,
     n_workers: int | None,
@@ -305,6 +313,7 @@ def ablation(
         checkpoint_every=checkpoint_every,
         device=device,
         tensorboard=not no_tensorboard,
+        sampled_tasks=() if sampled_tasks.strip() == "none" else _tasks(sampled_tasks),
     )
     try:
         with connect(

@@ -136,6 +136,39 @@ def test_evaluation_is_deterministic(server: str, checkpoint: Path) -> None:
     assert ctx[2].end_time_s == ctx[2].start_time_s + 25.0
 
 
+def test_sampled_actions_are_seeded_and_follow_the_policy(server: str, checkpoint: Path) -> None:
+    import torch
+
+    model, _ = load_policy(checkpoint)
+    setup = EvalSetup(server, TWIN, tasks=(2,), runs=2, max_steps=40)
+    mode, _ = run_episodes(PPOController(model), setup, progress=False)
+    legacy = np.random.get_state()[1][:4].copy()  # noqa: NPY002 (the global state itself)
+    rng_state = (legacy, torch.random.get_rng_state().clone())
+    a, _ = run_episodes(PPOController(model, deterministic=False, seed=1), setup, progress=False)
+    b, _ = run_episodes(PPOController(model, deterministic=False, seed=1), setup, progress=False)
+    c, _ = run_episodes(PPOController(model, deterministic=False, seed=2), setup, progress=False)
+    np.testing.assert_array_equal(rng_state[0], np.random.get_state()[1][:4])  # noqa: NPY002
+    assert torch.equal(rng_state[1], torch.random.get_rng_state())
+    for ta, tb in zip(a, b, strict=True):  # the same seed: the same flights
+        np.testing.assert_array_equal(ta.x_m, tb.x_m)
+    assert any(not np.array_equal(ta.x_m, tc.x_m) for ta, tc in zip(a, c, strict=True))
+    assert any(not np.array_equal(ta.x_m, tm.x_m) for ta, tm in zip(a, mode, strict=True))
+    # The draws follow the policy's distribution: frequencies over many draws on one frame.
+    env_obs = {
+        "top": np.zeros((64, 64, 3), np.uint8),
+        "angled": np.zeros((64, 64, 3), np.uint8),
+        "state": np.zeros(10, np.float32),
+    }
+    obs = {k: v for k, v in env_obs.items() if k in model.observation_space.spaces}
+    tensor, _ = model.policy.obs_to_tensor(obs)
+    with torch.no_grad():
+        probs = model.policy.get_distribution(tensor).distribution.probs.numpy().reshape(-1)
+    sampler = PPOController(model, deterministic=False, seed=3)
+    sampler.reset()
+    counts = np.bincount([sampler.act(obs) for _ in range(4000)], minlength=probs.size)
+    np.testing.assert_allclose(counts / 4000, probs, atol=0.03)
+
+
 def test_eval_bad_inputs_exit_2(server: str, checkpoint: Path, tmp_path: Path) -> None:
     runner = CliRunner()
     base = ["eval", "--server", server, "--twin", TWIN, "--runs", "1", "--out", str(tmp_path / "o")]

@@ -18,6 +18,7 @@ from typing import Any
 import httpx
 import pytest
 
+from pipelines.store import ResultStore
 from tests.helpers.tiny_incidents import write_tiny_catalog
 
 
@@ -179,6 +180,31 @@ def test_ablation_end_to_end_with_a_killed_worker_then_noop(
     assert "2 variants x 2 seeds, 48 PPO steps, tasks 2" in doc
     assert ci_md.strip() in doc
     assert "python -m pipelines ablation" in doc
+
+    # the checkpoints also flown sampling their actions: only the new episodes run
+    before = {u: r.key for u, r in result.records.items()}
+    sampled_run = CliRunner().invoke(cli, [*args, "--sampled-tasks", "2"])
+    assert sampled_run.exit_code == 0, sampled_run.output
+    after = ResultStore(out)
+    sampled = [r for r in after.records() if r.unit_id.endswith("-sampled")]
+    assert len(sampled) == 8
+    assert all(r.status == "ok" and r.kind == "eval" for r in sampled)
+    for unit_id, key in before.items():  # every earlier unit kept, with its key
+        record = after.get(unit_id)
+        assert record is not None
+        assert record.key == key or record.kind == "report"
+    with (report / "episodes.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    methods = {r["method"] for r in rows}
+    assert {"base", "base-sampled", "vlm-final", "vlm-final-sampled", "lawnmower"} == methods
+    by = {(r["method"], r["run"]): r for r in rows}
+    assert any(  # sampling changes the flights (the same spawn points and resets)
+        by[("base", str(i))]["distance_xy_m"] != by[("base-sampled", str(i))]["distance_xy_m"]
+        for i in range(4)
+    )
+    bad = CliRunner().invoke(cli, [*args, "--sampled-tasks", "3"])
+    assert bad.exit_code == 2
+    assert "--sampled-tasks 3" in bad.output
 
 
 def test_failed_training_fails_its_evaluations_only(tmp_path: Path) -> None:

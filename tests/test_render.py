@@ -289,6 +289,48 @@ def test_two_render_threads_give_the_one_thread_images_bit_for_bit() -> None:
         set_num_threads(0)
 
 
+def test_a_ray_marched_beside_its_row_hits_where_it_hits_alone() -> None:
+    """The marcher steps a row's rays side by side; no ray's result may depend on another's."""
+    from agent.render.renderer import _march_rays, _prepare_smoke, _view_job
+
+    n, cell = 41, 10.0
+    cx, cy = centre_xy(n, cell)
+    ridge = 500.0 + 120.0 * np.exp(-(((np.arange(n) - 25) / 3.0) ** 2))[None, :].repeat(n, 0)
+    scene = make_scene(n, cell, elevation=ridge, arrival=disc_arrival(n, cell, cx, cy, 40.0))
+    smoke = np.zeros((n, n), np.float32)
+    smoke[10:30, 5:35] = 4e-4  # a plume the rays cross
+    smoke, box = _prepare_smoke(scene, smoke)
+    cam = Camera(cx - 120.0, cy, 640.0, yaw_deg=80.0, pitch_deg=-30.0, width=48, height=48)
+    job = _view_job(scene, cam, 12.0, smoke, box, DAY)
+    layers = job.layers
+    rays = cam.ray_directions().reshape(-1, 3).astype(np.float64)  # every pixel, one batch
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    m = rays.shape[0]
+
+    def march(batch: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        k = batch.shape[0]
+        tau, t_hit = np.empty(k), np.empty(k)
+        _march_rays(
+            layers.elevation_m, layers.block_slope, layers.smoke_kg_m2, job.geo,
+            job.cam.origin_m, np.ascontiguousarray(batch), job.cam.pixel_per_m,
+            np.empty((k, 10)), np.empty(k, np.int64), tau, t_hit,
+        )  # fmt: skip
+        return tau, t_hit
+
+    tau_all, hit_all = march(rays)
+    alone = [march(rays[k : k + 1]) for k in range(m)]
+    np.testing.assert_array_equal(tau_all, [a[0][0] for a in alone])
+    np.testing.assert_array_equal(hit_all, [a[1][0] for a in alone])
+    assert (hit_all < 0).any()
+    assert (hit_all > 0).any()
+    assert (tau_all > 0).any()
+    assert np.unique(np.round(hit_all)).size > 100
+    shuffled = np.random.default_rng(0).permutation(m)
+    tau_s, hit_s = march(rays[shuffled])  # any neighbours, same answers
+    np.testing.assert_array_equal(tau_s, tau_all[shuffled])
+    np.testing.assert_array_equal(hit_s, hit_all[shuffled])
+
+
 def test_shapes_and_dtypes_non_square() -> None:
     n, cell = 41, 10.0
     cx, cy = centre_xy(n, cell)

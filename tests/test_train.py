@@ -520,7 +520,8 @@ def test_extractor_splits_a_big_minibatch_over_one_thread_workers() -> None:
         torch.set_num_threads(threads)
 
 
-def test_policy_rollout_calls_run_on_one_thread_and_match_sb3() -> None:
+def _ours_and_sb3s_policy() -> tuple[Any, Any]:
+    """``FireTwinPolicy`` and SB3's ``MultiInputActorCriticPolicy``, same seed and spaces."""
     from gymnasium import spaces
     from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 
@@ -533,6 +534,11 @@ def test_policy_rollout_calls_run_on_one_thread_and_match_sb3() -> None:
     ours = FireTwinPolicy(space, spaces.Discrete(7), **kwargs)
     torch.manual_seed(0)
     sb3 = MultiInputActorCriticPolicy(space, spaces.Discrete(7), **kwargs)
+    return ours, sb3
+
+
+def test_policy_rollout_calls_run_on_one_thread_and_match_sb3() -> None:
+    ours, sb3 = _ours_and_sb3s_policy()
     obs = {"top": torch.randint(0, 256, (4, 3, 64, 64)).float(), "state": torch.randn(4, 10)}
     seen: list[int] = []
     ours.features_extractor.register_forward_hook(lambda *_: seen.append(torch.get_num_threads()))
@@ -553,6 +559,29 @@ def test_policy_rollout_calls_run_on_one_thread_and_match_sb3() -> None:
         assert torch.get_num_threads() == 2  # restored after each rollout call
     finally:
         torch.set_num_threads(threads)
+
+
+def test_policy_optimiser_steps_all_tensors_at_once_with_sb3s_results() -> None:
+    ours, sb3 = _ours_and_sb3s_policy()
+    group = ours.optimizer.param_groups[0]
+    assert isinstance(ours.optimizer, torch.optim.Adam)
+    assert group["foreach"] is True
+    assert group["eps"] == sb3.optimizer.param_groups[0]["eps"]
+    assert sb3.optimizer.param_groups[0]["foreach"] is not True  # SB3 loops over tensors
+    gen = torch.Generator().manual_seed(3)
+    for _ in range(3):  # three Adam steps on the same minibatches
+        obs = {
+            "top": torch.randint(0, 256, (8, 3, 64, 64), generator=gen).float(),
+            "state": torch.randn(8, 10, generator=gen),
+        }
+        actions = torch.randint(0, 7, (8,), generator=gen)
+        for policy in (ours, sb3):
+            values, logp, _ = policy.evaluate_actions(obs, actions)
+            policy.optimizer.zero_grad()
+            (values.square().mean() - logp.mean()).backward()
+            policy.optimizer.step()
+    for (name, x), y in zip(ours.state_dict().items(), sb3.state_dict().values(), strict=True):
+        assert torch.equal(x, y), name
 
 
 def test_vec_auto_steps_envs_in_processes_only_with_cores_to_spare(

@@ -38,7 +38,16 @@ __all__ = ["eval_cmd"]
 )
 @click.option("--device", default="cpu", show_default=True)
 @click.option("--prompt", default=None, help="Reward prompt, P1..P4 or text (default: the run's).")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--seed", type=int, default=0, show_default=True, help="Seed of the resets and draws."
+)
+@click.option(
+    "--stochastic/--deterministic",
+    default=False,
+    show_default=True,
+    help="Sample each action from the policy's distribution (seeded by --seed), "
+    "not its most likely one.",
+)
 @click.option("--progress/--no-progress", default=True, show_default=True)
 @handle_errors
 def eval_cmd(
@@ -55,6 +64,7 @@ def eval_cmd(
     device: str,
     prompt: str | None,
     seed: int,
+    stochastic: bool,
     progress: bool,
 ) -> None:
     """Evaluate a checkpoint: CSV + Markdown tables (mean ± std) and PNG plots in OUT."""
@@ -93,10 +103,16 @@ def eval_cmd(
         shaping_gamma=float(meta.get("shaping_gamma_resolved", DEFAULT_GAMMA)),
         seed=seed,
     )
-    controller = PPOController(model, label=label or f"ppo-{chosen_variant}")
-    written = evaluate(
-        controller, setup, out_dir, progress, extra={"checkpoint": str(checkpoint), "run": meta}
+    default_label = f"ppo-{chosen_variant}" + ("-sampled" if stochastic else "")
+    controller = PPOController(
+        model, label=label or default_label, deterministic=not stochastic, seed=seed
     )
+    extra = {
+        "checkpoint": str(checkpoint),
+        "actions": "sampled" if stochastic else "most likely",
+        "run": meta,
+    }
+    written = evaluate(controller, setup, out_dir, progress, extra=extra)
     click.echo(f"tables: {out_dir / 'tables.md'}")
     for path in written:
         click.echo(str(path))

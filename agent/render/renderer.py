@@ -32,7 +32,10 @@ neighbours): from a point ``dh`` above the ground the ray cannot reach the terra
 sideways, at least half a cell and one pixel footprint), then refines the crossing by regula
 falsi. A nadir ray needs about three steps, a 45-degree one about ten on average.
 Inside the bounding box of the smoke the step is capped (3 cells, or three pixel footprints) so a
-plume is not skipped; the optical depth is integrated exactly up to the hit point.
+plume is not skipped; the optical depth is integrated exactly up to the hit point. The rays of
+one image row are marched side by side, one step of each in turn (:func:`_march_rays`): every
+ray takes the steps it would take alone, but the CPU overlaps the independent rays' chains of
+dependent loads and divisions, where one ray at a time left it waiting on each step.
 
 The kernels are numba-compiled (``cache=True``; fastmath without the no-NaN/no-inf flags); the
 public functions are pure: the same inputs give the same image, bit for bit.
@@ -104,6 +107,9 @@ _FLAME_SMOKE_GLOW = 0.5
 _CONE = 1.0
 #: Block size (cells) of the marcher's local Lipschitz bound.
 _BLOCK = 8
+#: Columns of the marcher's per-ray state (:func:`_march_rays`).
+_T, _T_PREV, _DH_PREV, _EXT_PREV, _FIRST, _T1, _TB0, _TB1, _HXY, _APPROACH = range(10)
+_STATE_SIZE = 10
 _FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
@@ -913,22 +919,38 @@ def _slab(o: float, d: float, lo: float, hi: float, t0: float, t1: float) -> tup
 
 
 @njit(cache=True, fastmath=_FASTMATH)
-def _march(
+def _march_rays(
     elev: NDArray[np.float32],
     block_slope: NDArray[np.float32],
     smoke: NDArray[np.float32],
     geo: _Geometry,
     origin: tuple[float, float, float],
-    dx: float,
-    dy: float,
-    dz: float,
+    rays: NDArray[np.float64],
     pix: float,
-) -> tuple[float, bool, float]:
-    """March one unit ray through the heightfield and the smoke layer (module docstring).
+    state: NDArray[np.float64],
+    active: NDArray[np.int64],
+    tau_out: NDArray[np.float64],
+    t_hit_out: NDArray[np.float64],
+) -> None:
+    """March unit rays through the heightfield and the smoke layer (module docstring).
 
-    Returns:
-        ``(tau, hit, t_hit)``: smoke optical depth up to the hit (or the ray's end), whether
-        the ray meets the terrain, and the range of the hit (m; -1 without one).
+    The rays ``rays[k] = (dx, dy, dz)`` (one image row) are marched side by side: one step
+    of every ray still marching, then the next step of each. Every ray takes the steps it
+    would take alone, so the results do not depend on its neighbours; the rays' independent
+    dependency chains keep the CPU busy where one ray at a time would wait on each step.
+
+    Args:
+        elev: Terrain, m (:class:`_Layers`).
+        block_slope: Per-block Lipschitz bound of the terrain.
+        smoke: Smoke column load, kg m-2.
+        geo: The scene geometry.
+        origin: The rays' common origin, m.
+        rays: ``(n, 3)`` unit directions.
+        pix: Pixel footprint per metre of range.
+        state: ``(n, 10)`` scratch space.
+        active: ``(n,)`` scratch space.
+        tau_out: Smoke optical depth up to the hit (or the ray's end), per ray.
+        t_hit_out: Range of the hit, m, per ray; -1 where the ray meets no terrain.
     """
     ny, nx = elev.shape
     x_min, y_max, cell = geo.x_min_m, geo.y_max_m, geo.cell_size_m
@@ -938,105 +960,139 @@ def _march(
     ox, oy, oz = origin
     r0, r1, c0, c1 = geo.smoke_box
     has_smoke = r0 >= 0
-    hxy = math.sqrt(dx * dx + dy * dy)
-    t0, t1 = _slab(ox, dx, x_min, geo.x_max_m, 0.0, _MAX_RAY_M)
-    t0, t1 = _slab(oy, dy, geo.y_min_m, y_max, t0, t1)
-    tb0, tb1 = 1.0, 0.0
-    if has_smoke:
-        # Smoke box in metres (cell edges), widened by one cell for the bilinear footprint.
-        tb0, tb1 = _slab(ox, dx, x_min + (c0 - 1) * cell, x_min + (c1 + 2) * cell, 0.0, _MAX_RAY_M)
-        tb0, tb1 = _slab(oy, dy, y_max - (r1 + 2) * cell, y_max - (r0 - 1) * cell, tb0, tb1)
-    approach = lip * hxy - dz  # max closing speed toward the ground per metre of ray
-    tau = 0.0
-    hit = False
-    t_hit = -1.0
-    if t0 > t1:
-        return tau, hit, t_hit
-    t = t0
-    t_prev = t0
-    dh_prev = 1.0
-    ext_prev = 0.0  # smoke extinction (m-1) at t_prev, held over [t_prev, t]
-    first = True
-    while True:
-        last = t >= t1
-        if last:
-            t = t1
-        z = oz + t * dz
-        if z > z_top + layer_top:  # above terrain and smoke
-            tau += ext_prev * (t - t_prev)
-            ext_prev = 0.0
-            if dz >= 0.0 or last:
-                break
-            t_prev = t
-            dh_prev = z - z_top
-            t += (z - z_top - layer_top) / -dz + 1e-3
-            first = False
-            continue
-        px = ox + t * dx
-        py = oy + t * dy
-        i, j, w00, w01, w10, w11 = _cell_weights(
-            (px - x_min) * inv_cell - 0.5, (y_max - py) * inv_cell - 0.5, ny, nx
-        )
-        hgt = (
-            w00 * elev[i, j]
-            + w01 * elev[i, j + 1]
-            + w10 * elev[i + 1, j]
-            + w11 * elev[i + 1, j + 1]
-        )
-        dh = z - hgt
-        if dh <= 0.0:
-            if first:
-                t_hit = t
-            else:  # regula falsi on [t_prev, t], where dh goes from + to -
-                lo, hi = t_prev, t
-                dlo, dhi = dh_prev, dh
-                for _ in range(_REFINE):
-                    tm = lo + (hi - lo) * dlo / (dlo - dhi)
-                    hm = _bilinear(elev, ox + tm * dx, oy + tm * dy, x_min, y_max, inv_cell)
-                    dm = oz + tm * dz - hm
-                    if dm > 0.0:
-                        lo, dlo = tm, dm
-                    else:
-                        hi, dhi = tm, dm
-                t_hit = lo + (hi - lo) * dlo / (dlo - dhi)
-            tau += ext_prev * (t_hit - t_prev)
-            hit = True
-            break
-        tau += ext_prev * (t - t_prev)
-        if last:
-            break
-        terrain_possible = approach > 1e-9 and not (z > z_top and dz >= 0.0)
-        if not terrain_possible and not (has_smoke and t < tb1):
-            break  # nothing more to meet on this ray
-        step = 1e9
-        if terrain_possible:
-            # Local bound, valid while the ray moves at most one block sideways.
-            lip_loc = block_slope[i // _BLOCK, j // _BLOCK]
-            near = lip_loc * hxy - dz
-            if near > 1e-9:
-                step = _RELAX * dh / near
-            if hxy > 1e-6:
-                step = min(step, _BLOCK * cell / hxy)
-        step = max(step, 0.5 * cell, _CONE * pix * t)
-        ext_prev = 0.0
+    n_active = 0
+    for k in range(rays.shape[0]):
+        dx, dy, dz = rays[k, 0], rays[k, 1], rays[k, 2]
+        hxy = math.sqrt(dx * dx + dy * dy)
+        t0, t1 = _slab(ox, dx, x_min, geo.x_max_m, 0.0, _MAX_RAY_M)
+        t0, t1 = _slab(oy, dy, geo.y_min_m, y_max, t0, t1)
+        tb0, tb1 = 1.0, 0.0
         if has_smoke:
-            if tb0 <= t <= tb1:
-                step = min(step, max(_SMOKE_STEP_CELLS * cell, 3.0 * pix * t))
-                if dh < layer_top:
-                    m = (
-                        w00 * smoke[i, j]
-                        + w01 * smoke[i, j + 1]
-                        + w10 * smoke[i + 1, j]
-                        + w11 * smoke[i + 1, j + 1]
-                    )
-                    ext_prev = k_per_load * m
-            elif t < tb0:
-                step = min(step, tb0 - t + 1e-3)
-        t_prev = t
-        dh_prev = dh
-        t += step
-        first = False
-    return tau, hit, t_hit
+            # Smoke box in metres (cell edges), widened by one cell for the bilinear footprint.
+            tb0, tb1 = _slab(
+                ox, dx, x_min + (c0 - 1) * cell, x_min + (c1 + 2) * cell, 0.0, _MAX_RAY_M
+            )
+            tb0, tb1 = _slab(oy, dy, y_max - (r1 + 2) * cell, y_max - (r0 - 1) * cell, tb0, tb1)
+        tau_out[k] = 0.0
+        t_hit_out[k] = -1.0
+        if t0 > t1:
+            continue
+        state[k, _T] = t0
+        state[k, _T_PREV] = t0
+        state[k, _DH_PREV] = 1.0
+        state[k, _EXT_PREV] = 0.0  # smoke extinction (m-1) at t_prev, held over [t_prev, t]
+        state[k, _FIRST] = 1.0
+        state[k, _T1] = t1
+        state[k, _TB0] = tb0
+        state[k, _TB1] = tb1
+        state[k, _HXY] = hxy
+        state[k, _APPROACH] = lip * hxy - dz  # max closing speed toward the ground per metre
+        active[n_active] = k
+        n_active += 1
+    while n_active > 0:
+        still = 0
+        for a in range(n_active):
+            k = active[a]
+            dx, dy, dz = rays[k, 0], rays[k, 1], rays[k, 2]
+            t = state[k, _T]
+            t_prev = state[k, _T_PREV]
+            dh_prev = state[k, _DH_PREV]
+            ext_prev = state[k, _EXT_PREV]
+            first = state[k, _FIRST] > 0.5
+            t1 = state[k, _T1]
+            tau = tau_out[k]
+            done = False
+            last = t >= t1
+            if last:
+                t = t1
+            z = oz + t * dz
+            if z > z_top + layer_top:  # above terrain and smoke
+                tau += ext_prev * (t - t_prev)
+                ext_prev = 0.0
+                if dz >= 0.0 or last:
+                    done = True
+                else:
+                    t_prev = t
+                    dh_prev = z - z_top
+                    t += (z - z_top - layer_top) / -dz + 1e-3
+                    first = False
+            else:
+                px = ox + t * dx
+                py = oy + t * dy
+                i, j, w00, w01, w10, w11 = _cell_weights(
+                    (px - x_min) * inv_cell - 0.5, (y_max - py) * inv_cell - 0.5, ny, nx
+                )
+                hgt = (
+                    w00 * elev[i, j]
+                    + w01 * elev[i, j + 1]
+                    + w10 * elev[i + 1, j]
+                    + w11 * elev[i + 1, j + 1]
+                )
+                dh = z - hgt
+                if dh <= 0.0:
+                    if first:
+                        t_hit = t
+                    else:  # regula falsi on [t_prev, t], where dh goes from + to -
+                        lo, hi = t_prev, t
+                        dlo, dhi = dh_prev, dh
+                        for _ in range(_REFINE):
+                            tm = lo + (hi - lo) * dlo / (dlo - dhi)
+                            hm = _bilinear(elev, ox + tm * dx, oy + tm * dy, x_min, y_max, inv_cell)
+                            dm = oz + tm * dz - hm
+                            if dm > 0.0:
+                                lo, dlo = tm, dm
+                            else:
+                                hi, dhi = tm, dm
+                        t_hit = lo + (hi - lo) * dlo / (dlo - dhi)
+                    tau += ext_prev * (t_hit - t_prev)
+                    t_hit_out[k] = t_hit
+                    done = True
+                else:
+                    tau += ext_prev * (t - t_prev)
+                    tb0, tb1 = state[k, _TB0], state[k, _TB1]
+                    hxy = state[k, _HXY]
+                    terrain_possible = state[k, _APPROACH] > 1e-9 and not (z > z_top and dz >= 0.0)
+                    if last or (not terrain_possible and not (has_smoke and t < tb1)):
+                        done = True  # nothing more to meet on this ray
+                    else:
+                        step = 1e9
+                        if terrain_possible:
+                            # Local bound, valid while the ray moves at most one block sideways.
+                            lip_loc = block_slope[i // _BLOCK, j // _BLOCK]
+                            near = lip_loc * hxy - dz
+                            if near > 1e-9:
+                                step = _RELAX * dh / near
+                            if hxy > 1e-6:
+                                step = min(step, _BLOCK * cell / hxy)
+                        step = max(step, 0.5 * cell, _CONE * pix * t)
+                        ext_prev = 0.0
+                        if has_smoke:
+                            if tb0 <= t <= tb1:
+                                step = min(step, max(_SMOKE_STEP_CELLS * cell, 3.0 * pix * t))
+                                if dh < layer_top:
+                                    load = (
+                                        w00 * smoke[i, j]
+                                        + w01 * smoke[i, j + 1]
+                                        + w10 * smoke[i + 1, j]
+                                        + w11 * smoke[i + 1, j + 1]
+                                    )
+                                    ext_prev = k_per_load * load
+                            elif t < tb0:
+                                step = min(step, tb0 - t + 1e-3)
+                        t_prev = t
+                        dh_prev = dh
+                        t += step
+                        first = False
+            tau_out[k] = tau
+            if not done:
+                state[k, _T] = t
+                state[k, _T_PREV] = t_prev
+                state[k, _DH_PREV] = dh_prev
+                state[k, _EXT_PREV] = ext_prev
+                state[k, _FIRST] = 1.0 if first else 0.0
+                active[still] = k
+                still += 1
+        n_active = still
 
 
 @njit(cache=True, fastmath=_FASTMATH, nogil=True)
@@ -1059,6 +1115,11 @@ def _render_kernel(
     frame = math.floor(t_s * 2.0)  # flame flicker changes twice a second
     col = np.empty(3, dtype=np.float64)
     smoke_col = np.empty(3, dtype=np.float64)
+    rays = np.empty((w_img, 3), dtype=np.float64)
+    ray_state = np.empty((w_img, _STATE_SIZE), dtype=np.float64)
+    active = np.empty(w_img, dtype=np.int64)
+    taus = np.empty(w_img, dtype=np.float64)
+    t_hits = np.empty(w_img, dtype=np.float64)
     for row in range(row0, h_img, row_step):
         sy = (1.0 - (row + 0.5) / h_img * 2.0) * cam.tan_half_y
         for c in range(w_img):
@@ -1067,14 +1128,28 @@ def _render_kernel(
             dy = fwd[1] + sx * right[1] + sy * up[1]
             dz = fwd[2] + sx * right[2] + sy * up[2]
             norm = math.sqrt(dx * dx + dy * dy + dz * dz)
-            dx /= norm
-            dy /= norm
-            dz /= norm
-            tau, hit, t_hit = _march(
-                elev, block_slope, smoke, geo, cam.origin_m, dx, dy, dz, cam.pixel_per_m
-            )
+            rays[c, 0] = dx / norm
+            rays[c, 1] = dy / norm
+            rays[c, 2] = dz / norm
+        _march_rays(
+            elev,
+            block_slope,
+            smoke,
+            geo,
+            cam.origin_m,
+            rays,
+            cam.pixel_per_m,
+            ray_state,
+            active,
+            taus,
+            t_hits,
+        )
+        for c in range(w_img):
+            dx, dy, dz = rays[c, 0], rays[c, 1], rays[c, 2]
+            tau = taus[c]
+            t_hit = t_hits[c]
             tau_out[row, c] = tau
-            if hit:
+            if t_hit >= 0.0:
                 state = _shade_hit(
                     cam.origin_m[0] + t_hit * dx,
                     cam.origin_m[1] + t_hit * dy,

@@ -6,7 +6,9 @@ records per-step traces and the env's episode metrics. :func:`evaluate` adds the
 plots of :mod:`agent.rl.report` in an output folder; several methods evaluated into the same folder
 share one ``episodes.csv`` and one table per task.
 
-A PPO policy acts deterministically (the mode of its action distribution); the env's reward is
+A PPO policy acts deterministically (the mode of its action distribution), or samples from that
+distribution with its own seeded generator (``PPOController(deterministic=False)``, ``twinagent
+eval --stochastic``); the env's reward is
 the variant's (the checkpoint's own variant for a policy, ``vlm-final`` by default for a
 baseline), so total rewards are comparable only within a variant, the other metrics across all.
 """
@@ -97,15 +99,29 @@ class EvalSetup:
 
 @dataclass
 class PPOController:
-    """A trained SB3 policy as a controller (deterministic actions).
+    """A trained SB3 policy as a controller.
+
+    By default it flies the mode of the policy's action distribution (deterministic). With
+    ``deterministic=False`` it samples from the distribution, as the policy acted while it was
+    trained, with its own generator: episode ``k`` since construction draws from
+    ``SeedSequence([seed, k])``, so a sampled evaluation is reproducible and does not touch
+    torch's or numpy's global random state.
 
     Attributes:
         model: The loaded ``PPO``.
         label: Name in tables and plots.
+        deterministic: Fly the most likely action (else sample one).
+        seed: Seed of the sampled actions.
     """
 
     model: Any
     label: str = "ppo"
+    deterministic: bool = True
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        self._episodes = 0
+        self._rng = np.random.default_rng([self.seed, 0])
 
     @property
     def name(self) -> str:
@@ -113,12 +129,24 @@ class PPOController:
         return self.label
 
     def reset(self) -> None:
-        """Nothing to forget (feed-forward policy)."""
+        """Start the next episode's action draws (feed-forward policy: nothing else)."""
+        self._rng = np.random.default_rng([self.seed, self._episodes])
+        self._episodes += 1
 
     def act(self, obs: dict[str, NDArray[Any]]) -> int:
-        """The policy's most likely action."""
-        action, _ = self.model.predict(obs, deterministic=True)
-        return int(action)
+        """The policy's most likely action, or one drawn from its distribution."""
+        if self.deterministic:
+            action, _ = self.model.predict(obs, deterministic=True)
+            return int(action)
+        import torch
+
+        policy = self.model.policy
+        policy.set_training_mode(False)
+        tensor, _ = policy.obs_to_tensor(obs)
+        with torch.no_grad():
+            probs = policy.get_distribution(tensor).distribution.probs
+        p = probs.reshape(-1).double().cpu().numpy()
+        return int(self._rng.choice(p.size, p=p / p.sum()))
 
 
 def load_policy(checkpoint: Path, device: str = "cpu") -> tuple[Any, dict[str, Any]]:

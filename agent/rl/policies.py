@@ -208,11 +208,21 @@ class FireTwinPolicy(MultiInputActorCriticPolicy):
     """``MultiInputActorCriticPolicy`` whose gradient-free calls run on one torch thread.
 
     The results are SB3's; only the thread count of the rollout's small forward passes
-    (``forward``, ``predict_values``, ``_predict`` under ``torch.no_grad``) changes.
+    (``forward``, ``predict_values``, ``_predict`` under ``torch.no_grad``) changes, and
+    SB3's default optimiser (Adam, ``eps=1e-5``) steps every parameter tensor in one
+    ``foreach`` pass instead of a Python loop over them (torch picks that on CUDA only; on
+    the CPU it is the same arithmetic, bit for bit, in a third less time).
     """
 
     #: Torch threads of the gradient-free calls.
     inference_threads = 1
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        if kwargs.get("optimizer_kwargs") is None and (
+            kwargs.get("optimizer_class", torch.optim.Adam) is torch.optim.Adam
+        ):
+            kwargs["optimizer_kwargs"] = {"eps": 1e-5, "foreach": True}
+        super().__init__(*args, **kwargs)
 
     def forward(self, obs: Any, deterministic: bool = False) -> Any:
         """SB3's forward (actions, values, log-probabilities) on ``inference_threads``."""
