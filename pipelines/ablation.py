@@ -650,6 +650,7 @@ def run_eval_unit(
     store = ResultStore(store_root)
     tick = time.perf_counter()
     configure_threads(1)
+    episode_seed = seeds.reset_seed + unit.spawn  # the env's reset and a policy's draws
     try:
         if unit.kind == "eval":
             if train is None or train.status != "ok":
@@ -660,7 +661,7 @@ def run_eval_unit(
                 model,
                 label=unit.method,
                 deterministic=not unit.sampled,
-                seed=seeds.reset_seed + unit.spawn,
+                seed=episode_seed,
             )
         else:
             controller = make_baseline(unit.method)
@@ -672,7 +673,7 @@ def run_eval_unit(
                 method=unit.method,
                 task=unit.task,
                 run=unit.run,
-                seed=seeds.reset_seed + unit.spawn,
+                seed=episode_seed,
                 spawn=unit.spawn,
                 seed_index=unit.seed_index,
             )

@@ -291,7 +291,7 @@ def test_two_render_threads_give_the_one_thread_images_bit_for_bit() -> None:
 
 def test_a_ray_marched_beside_its_row_hits_where_it_hits_alone() -> None:
     """The marcher steps a row's rays side by side; no ray's result may depend on another's."""
-    from agent.render.renderer import _march_rays, _prepare_smoke, _view_job
+    from agent.render.renderer import _STATE_SIZE, _march_rays, _prepare_smoke, _view_job
 
     n, cell = 41, 10.0
     cx, cy = centre_xy(n, cell)
@@ -313,7 +313,7 @@ def test_a_ray_marched_beside_its_row_hits_where_it_hits_alone() -> None:
         _march_rays(
             layers.elevation_m, layers.block_slope, layers.smoke_kg_m2, job.geo,
             job.cam.origin_m, np.ascontiguousarray(batch), job.cam.pixel_per_m,
-            np.empty((k, 10)), np.empty(k, np.int64), tau, t_hit,
+            np.empty((k, _STATE_SIZE)), np.empty(k, np.int64), tau, t_hit,
         )  # fmt: skip
         return tau, t_hit
 

@@ -108,8 +108,8 @@ _CONE = 1.0
 #: Block size (cells) of the marcher's local Lipschitz bound.
 _BLOCK = 8
 #: Columns of the marcher's per-ray state (:func:`_march_rays`).
-_T, _T_PREV, _DH_PREV, _EXT_PREV, _FIRST, _T1, _TB0, _TB1, _HXY, _APPROACH = range(10)
 _STATE_SIZE = 10
+_T, _T_PREV, _DH_PREV, _EXT_PREV, _FIRST, _T1, _TB0, _TB1, _HXY, _APPROACH = range(_STATE_SIZE)
 _FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
@@ -947,7 +947,7 @@ def _march_rays(
         origin: The rays' common origin, m.
         rays: ``(n, 3)`` unit directions.
         pix: Pixel footprint per metre of range.
-        state: ``(n, 10)`` scratch space.
+        state: ``(n, _STATE_SIZE)`` scratch space.
         active: ``(n,)`` scratch space.
         tau_out: Smoke optical depth up to the hit (or the ray's end), per ray.
         t_hit_out: Range of the hit, m, per ray; -1 where the ray meets no terrain.
