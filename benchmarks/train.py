@@ -24,6 +24,14 @@ batch 400, 20 epochs) in one run, one configuration after the other, against one
 * ``after/subproc``: the same with the four envs in four processes (``SubprocVecEnv``),
   what ``vec="auto"`` picks on a machine with more cores than envs.
 
+* ``dask``: the Dask ablation's training loop where it runs, in a worker of a one-worker local
+  cluster (``pipelines.cluster.connect``): the four envs one after the other, one torch
+  thread (``python -m pipelines ablation``'s defaults); ``dask-threads``: the same with
+  ``--threads 2 --vec thread`` (the ``after`` loop); ``dask@nanny-malloc`` and
+  ``dask-threads@nanny-malloc``: each in a worker started with Dask's own nanny environment
+  (``MALLOC_TRIM_THRESHOLD_=65536``, which ``connect`` unsets; docs/pipelines.md), their
+  baselines.
+
 ``base`` and ``vlm-final`` each, with the same scorer (``--scorer``, default the training
 default ``firelite``). ``before`` runs today's env; the code as it was when the throughput
 target was set is measured too, in the same run:
@@ -168,6 +176,41 @@ def bench_floor(cfg: TrainConfig, timesteps: int) -> dict[str, float]:
     return _learn(make_model(cfg, env, "cpu"), env, timesteps, 0)
 
 
+def bench_in_dask(
+    cfg: TrainConfig, timesteps: int, server_pid: int, nanny_malloc: bool
+) -> dict[str, float]:
+    """:func:`bench_config` in the worker of a one-worker local Dask cluster.
+
+    ``nanny_malloc``: the worker starts with Dask's own ``pre-spawn-environ``
+    (``MALLOC_TRIM_THRESHOLD_=65536``) instead of ``pipelines.cluster.connect``'s.
+    """
+    import importlib
+
+    import dask
+
+    from pipelines.cluster import LOCAL_WORKER_ENVIRON, connect
+
+    dist: Any = importlib.import_module("distributed")  # untyped: its annotations fail strict
+    Client, LocalCluster = dist.Client, dist.LocalCluster
+
+    if nanny_malloc:
+        key = next(iter(LOCAL_WORKER_ENVIRON))
+        ours = os.environ.get("MALLOC_TRIM_THRESHOLD_")
+        try:
+            with dask.config.set({key: 65536}):
+                cluster = LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0")
+            ctx: Any = contextlib.closing(cluster)
+            with ctx, Client(cluster) as client:
+                return dict(client.submit(bench_config, cfg, timesteps, server_pid).result())
+        finally:  # the nanny sets it in this process too, where later workers would inherit it
+            if ours is None:
+                os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+            else:
+                os.environ["MALLOC_TRIM_THRESHOLD_"] = ours
+    with connect(n_workers=1) as client:
+        return dict(client.submit(bench_config, cfg, timesteps, server_pid).result())
+
+
 #: The code as it was when the throughput target was set: the last commit before the faster loop.
 BEFORE_REV = "a5c726c"
 _REV_LINE = re.compile(r"^(dummy|base|vlm-final)\s*:\s*([\d.]+) steps/s wall,\s*([\d.]+) per CPU-s")
@@ -219,9 +262,11 @@ def bench_revision(rev: str, timesteps: int) -> dict[str, dict[str, float]]:
 def _priors(name: str, rev: str) -> list[str]:
     """The configurations an ``after`` line is compared with: ``before`` of its variant, and
     the old revision's."""
+    variant = name.rsplit("/", 1)[-1]
+    if name.startswith("dask") and "@" not in name:
+        return [f"{name.rsplit('/', 1)[0]}@nanny-malloc/{variant}"]
     if not name.startswith("after"):
         return []
-    variant = name.rsplit("/", 1)[-1]
     return [f"before/{variant}", f"before@{rev}/{variant}"]
 
 
@@ -267,6 +312,14 @@ def _round(
                 key = f"{name}/{variant}"
                 results[key] = bench_config(replace(cfg, variant=variant), timesteps, pid)
                 print(_line(key, results[key], results, str(rev)), flush=True)
+        for name in ("dask@nanny-malloc", "dask", "dask-threads@nanny-malloc", "dask-threads"):
+            if name in only:  # the ablation's loop, in a Dask worker
+                key = f"{name}/{variant}"
+                threads = 2 if name.startswith("dask-threads") else 1
+                vec = "thread" if threads > 1 else "dummy"
+                cfg = replace(after, variant=variant, torch_threads=threads, vec=vec)
+                results[key] = bench_in_dask(cfg, timesteps, pid, name.endswith("@nanny-malloc"))
+                print(_line(key, results[key], results, str(rev)), flush=True)
     return results
 
 
@@ -298,7 +351,7 @@ def main() -> None:
     ap.add_argument(
         "--only",
         default="before@REV,floor,before,after,after/dummy,after/subproc",
-        help="configurations to run",
+        help="configurations to run (also: dask, dask-threads and their @nanny-malloc)",
     )
     ap.add_argument(
         "--repeat", type=int, default=1, help="rounds over every configuration (medians printed)"

@@ -46,6 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agent.rl.baselines import BASELINES
+from agent.rl.config import VEC_ENVS
 from agent.sim.reward import VARIANTS
 from agent.vlm.registry import DEFAULT_SCORER
 from pipelines.cluster import describe, drive
@@ -122,10 +123,17 @@ class AblationConfig:
         eval_episodes: Episodes per training-time evaluation.
         device: Torch device of training (``auto``: CUDA when the worker has one).
         tensorboard: Write TensorBoard logs of each training run.
-        torch_threads: Torch threads per training (1: the workers already share the cores).
+        torch_threads: Torch threads per training (1: the workers already share the cores;
+            with fewer workers than cores, more threads per training use the rest).
         n_envs: Envs per training rollout (one policy forward for all of them).
-        vec: ``dummy`` (the envs in the worker's process: the workers already share the
-            cores) or ``subproc``.
+        vec: ``dummy`` (the envs in the worker's process, one after the other: the workers
+            already share the cores), ``thread`` (``torch_threads`` of them at once),
+            ``subproc`` or ``auto`` (:class:`agent.rl.config.TrainConfig`'s ``vec``).
+            Neither setting is part of a unit's key (as ``device`` is not): they are how a
+            training runs, recorded in its ``run.json``. They change its numbers by float
+            rounding (the update's gradient is summed over ``torch_threads`` parts), which
+            PPO amplifies, so the same seed on 1 and on 2 threads trains different policies,
+            as it does on another machine.
         sampled_tasks: Tasks (of ``tasks``) on which every checkpoint also flies with each
             action sampled from its policy's distribution (method ``<variant>-sampled``,
             seeded per episode), beside the most-likely-action episodes.
@@ -183,6 +191,10 @@ class AblationConfig:
             raise PipelineError("tasks are 1..5")
         if "@" not in self.twin:
             raise PipelineError(f"--twin {self.twin!r}: give ID@VERSION (latest allowed)")
+        if self.torch_threads < 1:
+            raise PipelineError(f"--threads {self.torch_threads}: give 1 or more")
+        if self.vec not in VEC_ENVS:
+            raise PipelineError(f"--vec {self.vec!r}: choose from {', '.join(VEC_ENVS)}")
         bad_tasks = [t for t in self.sampled_tasks if t not in self.tasks]
         if bad_tasks:
             raise PipelineError(
@@ -1048,7 +1060,8 @@ def results_section(out_dir: Path, command: str = "") -> str:
         f"- Units: {len(train)} trainings ({train_s / 3600:.2f} unit-hours), {len(episodes)} "
         f"episodes ({eval_s / 3600:.2f} unit-hours)"
         + (f"; failed: {', '.join(failed)}" if failed else "; none failed")
-        + f"; {len(runs)} invocation(s) of the command.",
+        + f"; {len(runs)} invocation(s) of the command; each training on "
+        f"{cfg.get('torch_threads', 1)} torch thread(s), envs `{cfg.get('vec', 'dummy')}`.",
         f"- Seeds: root entropy {manifest['seeds']['entropy']}, PPO seeds "
         f"{', '.join(map(str, manifest['seeds']['train']))}.",
     ]

@@ -27,7 +27,7 @@ from typing import Any, ParamSpec, TypeVar
 
 import click
 
-from agent.rl.config import EXTRACTORS
+from agent.rl.config import EXTRACTORS, VEC_ENVS
 from agent.vlm.registry import DEFAULT_SCORER, SCORERS
 from pipelines import __version__
 from pipelines.errors import PipelineError
@@ -230,6 +230,21 @@ def _tasks(text: str) -> tuple[int, ...]:
 @click.option(
     "--n-envs", type=click.IntRange(min=1), default=4, show_default=True, help="Envs per rollout."
 )
+@click.option(
+    "--threads",
+    "torch_threads",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Torch threads of each training (workers x threads should not exceed the cores).",
+)
+@click.option(
+    "--vec",
+    type=click.Choice(VEC_ENVS),
+    default="dummy",
+    show_default=True,
+    help="How each training steps its envs (thread: --threads at once).",
+)
 @click.option("--batch-size", type=click.IntRange(min=2), default=400, show_default=True)
 @click.option("--n-epochs", type=click.IntRange(min=1), default=20, show_default=True)
 @click.option("--eval-every", type=click.IntRange(min=0), default=20_000, show_default=True)
@@ -268,6 +283,8 @@ def ablation(
     results_doc: Path | None,
     n_steps: int,
     n_envs: int,
+    torch_threads: int,
+    vec: str,
     batch_size: int,
     n_epochs: int,
     eval_every: int,
@@ -309,6 +326,8 @@ def ablation(
         shaping_gamma=shaping_gamma,
         ppo=PPOHyperparams(n_steps=n_steps, batch_size=batch_size, n_epochs=n_epochs),
         n_envs=n_envs,
+        torch_threads=torch_threads,
+        vec=vec,
         eval_every=eval_every,
         checkpoint_every=checkpoint_every,
         device=device,

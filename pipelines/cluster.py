@@ -40,6 +40,19 @@ def _distributed() -> Any:
     return importlib.import_module("distributed")
 
 
+#: Dask config under which the local cluster's workers start. Dask's nanny gives every worker
+#: ``MALLOC_TRIM_THRESHOLD_=65536``; setting it at all turns off glibc's dynamic mmap threshold,
+#: so every allocation over 128 KiB is a fresh ``mmap`` whose pages fault in one by one. A PPO
+#: update on two threads then took 60,000 page faults per minibatch and 2.4x the time, and a
+#: training in a worker ran at half the speed it runs at with the entry unset, on one thread
+#: or two (docs/pipelines.md). Unset (``None``), a worker keeps glibc's defaults, or the value the
+#: parent process has. (The nanny also sets its entries in the parent's ``os.environ``, for
+#: good, so a cluster started with Dask's defaults passes 65536 on to every later one.)
+LOCAL_WORKER_ENVIRON: dict[str, Any] = {
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+}
+
+
 def _quiet(_message: str) -> None:
     return None
 
@@ -88,13 +101,16 @@ def connect(
             client.close()
         return
     workers = n_workers if n_workers is not None else max(1, os.cpu_count() or 1)
-    cluster = LocalCluster(
-        n_workers=workers,
-        threads_per_worker=threads_per_worker,
-        processes=True,
-        dashboard_address=":0",
-        memory_limit=memory_limit,
-    )
+    import dask
+
+    with dask.config.set(LOCAL_WORKER_ENVIRON):
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=threads_per_worker,
+            processes=True,
+            dashboard_address=":0",
+            memory_limit=memory_limit,
+        )
     try:
         client = Client(cluster)
         try:

@@ -180,6 +180,7 @@ def test_ablation_end_to_end_with_a_killed_worker_then_noop(
     assert "2 variants x 2 seeds, 48 PPO steps, tasks 2" in doc
     assert ci_md.strip() in doc
     assert "python -m pipelines ablation" in doc
+    assert "each training on 1 torch thread(s), envs `dummy`" in doc
 
     # the checkpoints also flown sampling their actions: only the new episodes run
     before = {u: r.key for u, r in result.records.items()}
@@ -207,6 +208,27 @@ def test_ablation_end_to_end_with_a_killed_worker_then_noop(
     assert "--sampled-tasks 3" in bad.output
 
 
+@pytest.mark.parametrize(
+    ("option", "named"),
+    [(["--threads", "0"], "--threads"), (["--vec", "threads"], "--vec"),
+     (["--sampled-tasks", "3", "--tasks", "2"], "--sampled-tasks 3")],
+)  # fmt: skip
+def test_ablation_cli_names_a_bad_option_before_it_starts(
+    tmp_path: Path, option: list[str], named: str
+) -> None:
+    from click.testing import CliRunner
+
+    from pipelines.cli import cli
+
+    twins = tmp_path / "twins"
+    twins.mkdir()
+    args = ["ablation", "--twins", str(twins), "--out", str(tmp_path / "out"), *option]
+    run = CliRunner().invoke(cli, args)
+    assert run.exit_code == 2, run.output
+    assert named in run.output
+    assert not (tmp_path / "out").exists()  # nothing started, nothing written
+
+
 def test_failed_training_fails_its_evaluations_only(tmp_path: Path) -> None:
     from pipelines.ablation import EvalUnit, derive_seeds, run_eval_unit
     from pipelines.store import ResultStore, UnitRecord
@@ -230,9 +252,9 @@ def test_sigterm_stops_the_command_and_the_servers_it_started(twins: Path, tmp_p
         "--variants", "base", "--seeds", "1", "--tasks", "2", "--spawns", "1",
         "--baselines", "lawnmower", "--timesteps", "1000000", "--max-episode-steps", "24",
         "--eval-max-steps", "16", "--n-steps", "24", "--batch-size", "12", "--n-epochs", "1",
-        "--n-envs", "1", "--extractor", "compact", "--scorer", "heuristic", "--eval-every", "0",
+        "--n-envs", "2", "--extractor", "compact", "--scorer", "heuristic", "--eval-every", "0",
         "--checkpoint-every", "0", "--device", "cpu", "--no-tensorboard", "--workers", "1",
-        "--no-progress",
+        "--threads", "2", "--vec", "thread", "--no-progress",
     ]  # fmt: skip
     proc = subprocess.Popen(
         [sys.executable, "-m", "pipelines", "ablation", *args],
@@ -246,6 +268,8 @@ def test_sigterm_stops_the_command_and_the_servers_it_started(twins: Path, tmp_p
         while not progress.is_file() and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.2)
         assert progress.is_file(), proc.communicate(timeout=30)[0]  # training is under way
+        run = json.loads((out / "runs" / "train-base-s0" / "run.json").read_text())
+        assert (run["torch_threads"], run["vec_resolved"]) == (2, "thread")  # --threads, --vec
         (log,) = (out / "servers").glob("twinserver-*.log")
         url = f"http://127.0.0.1:{log.stem.rsplit('-', 1)[1]}"
         assert httpx.get(f"{url}/healthz", timeout=5).status_code == 200
