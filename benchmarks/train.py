@@ -176,6 +176,33 @@ def bench_floor(cfg: TrainConfig, timesteps: int) -> dict[str, float]:
     return _learn(make_model(cfg, env, "cpu"), env, timesteps, 0)
 
 
+@contextlib.contextmanager
+def _nanny_malloc_client() -> Iterator[Any]:
+    """A client of a one-worker local cluster started with Dask's own nanny environment
+    (``MALLOC_TRIM_THRESHOLD_=65536``), which the nanny also leaves in this process's
+    ``os.environ``: put back afterwards, so that later workers do not inherit it."""
+    import importlib
+
+    import dask
+
+    from pipelines.cluster import LOCAL_WORKER_ENVIRON
+
+    dist: Any = importlib.import_module("distributed")  # untyped: its annotations fail strict
+    (key,) = LOCAL_WORKER_ENVIRON
+    variable = key.rsplit(".", 1)[1]
+    ours = os.environ.get(variable)
+    try:
+        with dask.config.set({key: 65536}):
+            cluster = dist.LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0")
+        with contextlib.closing(cluster), dist.Client(cluster) as client:
+            yield client
+    finally:
+        if ours is None:
+            os.environ.pop(variable, None)
+        else:
+            os.environ[variable] = ours
+
+
 def bench_in_dask(
     cfg: TrainConfig, timesteps: int, server_pid: int, nanny_malloc: bool
 ) -> dict[str, float]:
@@ -184,30 +211,10 @@ def bench_in_dask(
     ``nanny_malloc``: the worker starts with Dask's own ``pre-spawn-environ``
     (``MALLOC_TRIM_THRESHOLD_=65536``) instead of ``pipelines.cluster.connect``'s.
     """
-    import importlib
+    from pipelines.cluster import connect
 
-    import dask
-
-    from pipelines.cluster import LOCAL_WORKER_ENVIRON, connect
-
-    dist: Any = importlib.import_module("distributed")  # untyped: its annotations fail strict
-    Client, LocalCluster = dist.Client, dist.LocalCluster
-
-    if nanny_malloc:
-        key = next(iter(LOCAL_WORKER_ENVIRON))
-        ours = os.environ.get("MALLOC_TRIM_THRESHOLD_")
-        try:
-            with dask.config.set({key: 65536}):
-                cluster = LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0")
-            ctx: Any = contextlib.closing(cluster)
-            with ctx, Client(cluster) as client:
-                return dict(client.submit(bench_config, cfg, timesteps, server_pid).result())
-        finally:  # the nanny sets it in this process too, where later workers would inherit it
-            if ours is None:
-                os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-            else:
-                os.environ["MALLOC_TRIM_THRESHOLD_"] = ours
-    with connect(n_workers=1) as client:
+    ctx = _nanny_malloc_client() if nanny_malloc else connect(n_workers=1)
+    with ctx as client:
         return dict(client.submit(bench_config, cfg, timesteps, server_pid).result())
 
 
@@ -260,8 +267,8 @@ def bench_revision(rev: str, timesteps: int) -> dict[str, dict[str, float]]:
 
 
 def _priors(name: str, rev: str) -> list[str]:
-    """The configurations an ``after`` line is compared with: ``before`` of its variant, and
-    the old revision's."""
+    """The configurations a line is compared with: for ``after``, ``before`` of its variant
+    and the old revision's; for ``dask`` and ``dask-threads``, their ``@nanny-malloc``."""
     variant = name.rsplit("/", 1)[-1]
     if name.startswith("dask") and "@" not in name:
         return [f"{name.rsplit('/', 1)[0]}@nanny-malloc/{variant}"]
