@@ -11,6 +11,7 @@ The tree is shallow; builtins are mixed in so callers can catch what they know::
     ├── UnauthorizedError                    missing or wrong API key                  401
     ├── RateLimitedError                     over the request-rate limit               429
     ├── TooManyStreamsError                  over the concurrent-stream limit          429
+    ├── OverloadedError                      over the open-connection/request limit    503
     └── PackageReadError (OSError)           a package on disk that cannot be read     500
         └── PackageIntegrityError            a package that does not match its manifest,
                                              or that changed on disk while served      500
@@ -44,6 +45,7 @@ __all__ = [
     "LimitExceededError",
     "MalformedRequestError",
     "NotFoundError",
+    "OverloadedError",
     "PackageIntegrityError",
     "PackageReadError",
     "Problem",
@@ -101,6 +103,10 @@ class TooManyStreamsError(TwinServerError):
     """More concurrent WebSocket streams than the limit allows."""
 
 
+class OverloadedError(TwinServerError):
+    """More open connections or running requests than ``TWINSERVER_MAX_CONNECTIONS``."""
+
+
 class PackageReadError(TwinServerError, OSError):
     """A twin package on disk that cannot be read (corrupt or missing file)."""
 
@@ -146,6 +152,7 @@ ERROR_TABLE: Mapping[type[TwinServerError], tuple[int, str, str]] = {
     UnauthorizedError: (401, "Unauthorized", "unauthorized"),
     RateLimitedError: (429, "Too many requests", "rate-limited"),
     TooManyStreamsError: (429, "Too many streams", "too-many-streams"),
+    OverloadedError: (503, "Server busy", "overloaded"),
     PackageReadError: (500, "Twin package unreadable", "package-unreadable"),
 }
 

@@ -11,7 +11,11 @@ nothing is closed. ``twinserver serve`` uses it (``http=`` of ``uvicorn.run``); 
 ``TWINSERVER_HEADER_TIMEOUT_S`` (`twinserver.settings.Settings.header_timeout_s`).
 
 A request uvicorn cannot parse (bad request line, bad header, a header over the size
-limit) gets the same ``400`` as before, but with a problem body instead of plain text.
+limit) gets the same ``400`` as before, but with a problem body instead of plain text. So does
+a request past ``limit_concurrency`` (``TWINSERVER_MAX_CONNECTIONS``): uvicorn would answer it
+with its own plain-text ``503``; the protocol takes that check over, with uvicorn's condition
+(open connections, or requests running, at the limit), and answers a ``503`` problem
+(``overloaded``, ``Retry-After: 1``, then the connection closes).
 
 It subclasses whichever protocol uvicorn's ``auto`` picks (httptools when installed, else
 h11); both keep the current request in ``self.cycle`` and answer parse errors with
@@ -22,17 +26,20 @@ from __future__ import annotations
 
 import asyncio
 import json
+import logging
 from functools import lru_cache
 from typing import Any
 
+from starlette.types import Receive, Scope, Send
 from uvicorn.protocols.http.auto import AutoHTTPProtocol
 
-from twinserver.errors import PROBLEM_MEDIA_TYPE
+from twinserver.errors import PROBLEM_MEDIA_TYPE, OverloadedError, problem_for, problem_response
 from twinserver.settings import Settings
 
 __all__ = ["HeaderTimeoutProtocol", "header_timeout_s"]
 
 _BASE: Any = AutoHTTPProtocol
+logger = logging.getLogger("uvicorn.error")
 
 
 @lru_cache(maxsize=1)
@@ -68,11 +75,38 @@ def _timeout_response(timeout_s: float) -> bytes:
 class HeaderTimeoutProtocol(_BASE):  # type: ignore[misc]
     """uvicorn's HTTP protocol, closing connections that do not send headers in time."""
 
+    limit_concurrency: int | None  # uvicorn's, set by its __init__
+    app: Any  # the ASGI app uvicorn runs for each request
+
     def __init__(self, *args: Any, **kwargs: Any):
         super().__init__(*args, **kwargs)
         self._header_timer: asyncio.TimerHandle | None = None
         self._header_bytes = 0
         self._timeout_s = header_timeout_s()
+        # uvicorn swaps in its plain-text 503 app when limit_concurrency is reached; leave it
+        # no limit and check the same condition in front of the app instead.
+        self._max_open: int | None = self.limit_concurrency
+        if self._max_open is not None:
+            self.limit_concurrency = None
+            self._app = self.app
+            self.app = self._limited_app
+
+    async def _limited_app(self, scope: Scope, receive: Receive, send: Send) -> None:
+        limit = self._max_open
+        assert limit is not None
+        # uvicorn checks before it adds the request's task; here the task is in self.tasks.
+        if len(self.connections) >= limit or len(self.tasks) > limit:
+            logger.warning("Exceeded concurrency limit.")
+            problem = problem_for(
+                OverloadedError(
+                    f"this server is at its limit of {limit} open connections or running "
+                    "requests (TWINSERVER_MAX_CONNECTIONS); retry after a second"
+                )
+            )
+            headers = {"Retry-After": "1", "Connection": "close"}
+            await problem_response(problem, headers)(scope, receive, send)
+            return
+        await self._app(scope, receive, send)
 
     def _arm(self) -> None:
         if self._header_timer is None:

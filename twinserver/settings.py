@@ -72,7 +72,8 @@ class Settings(BaseSettings):
         header_timeout_s: Seconds a connection may take to send a request's headers (from
             its first byte, or from connecting); then it is closed (slow clients, slowloris).
         keep_alive_s: Seconds an idle keep-alive connection stays open.
-        max_connections: Open connections and tasks beyond which uvicorn answers 503.
+        max_connections: Open connections or running requests at which the next request gets a
+            503 problem (`twinserver.protocol`; uvicorn's own 503 would be plain text).
     """
 
     model_config = SettingsConfigDict(

@@ -1,7 +1,8 @@
 """Issue 19, items 1-7, 13, 14: the defects a hostile but fair client found, each reproduced.
 
 Against the live servers of conftest (the main one, and the strict one with a low rate limit
-and a 1 s header timeout); item 3 (the catch-all) also in process, with a route that fails.
+and a 1 s header timeout); item 3 (the catch-all) also in process, with a route that fails;
+the connection limit against a server of its own.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from server_support import TWIN_ID, LiveServer, assert_problem
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import InvalidStatus
 
+from tests.helpers.live_server import serving
 from twinserver import Settings, create_app
 
 BASE = f"/twins/{TWIN_ID}/1.0.0"
@@ -272,3 +274,34 @@ def test_the_header_timeout_spares_slow_clients_between_requests(
             return int(ws.close_code or 0)
 
     assert asyncio.run(slow_stream()) == 1000
+
+
+# -- past TWINSERVER_MAX_CONNECTIONS -------------------------------------------------------
+
+
+def test_past_the_connection_limit_is_a_503_problem(twins_dir: Path, tmp_path: Path) -> None:
+    """uvicorn's own answer past ``limit_concurrency`` is a plain-text 503; twinserver's is a
+    problem saying which limit, with ``Retry-After``, and the server answers again once
+    connections close."""
+    env = {"TWINSERVER_MAX_CONNECTIONS": "3", "TWINSERVER_HEADER_TIMEOUT_S": "30"}
+    with serving(twins_dir, env, tmp_path / "server.log") as live:
+        host, port = live.url.removeprefix("http://").split(":")
+        idle = [socket.create_connection((host, int(port)), timeout=5.0) for _ in range(2)]
+        try:
+            with httpx.Client(base_url=live.url, timeout=10.0) as http:
+                busy = http.get("/healthz")
+        finally:
+            for sock in idle:
+                sock.close()
+        body = assert_problem(busy, 503, "limit of 3 open connections", "MAX_CONNECTIONS")
+        assert body["type"].endswith("/overloaded")
+        assert busy.headers["retry-after"] == "1"
+        assert busy.headers["connection"] == "close"
+        statuses = []
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:  # the server sees the idle sockets close
+            statuses.append(httpx.get(f"{live.url}/healthz", timeout=5.0).status_code)
+            if statuses[-1] == 200:
+                break
+            time.sleep(0.05)
+        assert statuses[-1] == 200, statuses
