@@ -115,6 +115,7 @@ def test_error_table_statuses() -> None:
         "UnauthorizedError": 401,
         "RateLimitedError": 429,
         "TooManyStreamsError": 429,
+        "OverloadedError": 503,
         "PackageReadError": 500,
         "PackageIntegrityError": 500,
     }
