@@ -85,15 +85,14 @@ class HeaderTimeoutProtocol(_BASE):  # type: ignore[misc]
         self._timeout_s = header_timeout_s()
         # uvicorn swaps in its plain-text 503 app when limit_concurrency is reached; leave it
         # no limit and check the same condition in front of the app instead.
-        self._max_open: int | None = self.limit_concurrency
-        if self._max_open is not None:
+        if self.limit_concurrency is not None:
+            self._max_open: int = self.limit_concurrency
             self.limit_concurrency = None
             self._app = self.app
             self.app = self._limited_app
 
     async def _limited_app(self, scope: Scope, receive: Receive, send: Send) -> None:
         limit = self._max_open
-        assert limit is not None
         # uvicorn checks before it adds the request's task; here the task is in self.tasks.
         if len(self.connections) >= limit or len(self.tasks) > limit:
             logger.warning("Exceeded concurrency limit.")
