@@ -8,12 +8,16 @@ The graph::
     baseline(name, task, spawn)     one per baseline x task x spawn point
     -> report                       tables (CSV, Markdown) and PNG plots, agent.rl.report
 
-An evaluation task depends on its training task's future, so it starts as soon as that
-checkpoint exists, on whichever worker is free. Every unit writes its result to the results
-store (``<out>/units/*.json``; episodes as ``<out>/episodes/<unit>.npz``) and is skipped on a
-re-run when its key is unchanged; a training unit whose worker died resumes from its last
-checkpoint (``checkpoint_every``) or starts over. A failed training makes its evaluations
-fail with ``upstream training failed``; the report covers every unit that succeeded.
+No more trainings are in flight than the cluster has threads, each sent to a worker with a
+thread no other training holds (Dask pins a task to a worker at submission, so a training
+queued there behind another would wait for it while other workers fly short episodes); the
+next is submitted as one finishes. An evaluation task depends on its training task's future,
+so it starts as soon as that checkpoint exists, on whichever worker is free. Every unit writes
+its result to the results store (``<out>/units/*.json``; episodes as
+``<out>/episodes/<unit>.npz``) and is skipped on a re-run when its key is unchanged; a
+training unit whose worker died resumes from its last checkpoint (``checkpoint_every``) or
+starts over. A failed training makes its evaluations fail with ``upstream training failed``;
+the report covers every unit that succeeded.
 
 Seeds (docs/style.md rule 12): ``SeedSequence(seed)`` is spawned into a training and an
 evaluation child; the training child is spawned once per seed index (the PPO seed is the
@@ -940,39 +944,83 @@ def run_ablation(
         root = str(store.root)
         futures: dict[Any, tuple[str, str, str]] = {}
         train_futures: dict[str, Any] = {}
-        for unit in todo_train:
-            fut = client.submit(
-                run_train_unit,
-                unit,
-                cfg,
-                urls,
-                root,
-                key=f"{unit.unit_id}-{nonce}",
-                pure=False,
-                priority=10,
-                retries=1,
-            )
-            train_futures[unit.unit_id] = fut
-            futures[fut] = (unit.unit_id, "train", unit.key)
+        waiting = list(todo_train)
+        placed: dict[str, str] = {}  # training unit -> the worker it was sent to
+        evals_of: dict[str, list[EvalUnit]] = {}
         for eunit in todo_eval:
-            upstream: Any = None
-            if eunit.train_unit is not None:
-                upstream = train_futures.get(eunit.train_unit, records.get(eunit.train_unit))
-            fut = client.submit(
-                run_eval_unit,
-                eunit,
-                upstream,
-                cfg,
-                plan.seeds,
-                urls,
-                root,
-                key=f"{eunit.unit_id}-{nonce}",
-                pure=False,
-                retries=1,
-            )
-            futures[fut] = (eunit.unit_id, eunit.kind, eunit.key)
+            evals_of.setdefault(eunit.train_unit or "", []).append(eunit)
+
+        def submit_evals(upstream_id: str, upstream: Any) -> dict[Any, tuple[str, str, str]]:
+            submitted = {}
+            for eunit in evals_of.pop(upstream_id, []):
+                fut = client.submit(
+                    run_eval_unit,
+                    eunit,
+                    upstream,
+                    cfg,
+                    plan.seeds,
+                    urls,
+                    root,
+                    key=f"{eunit.unit_id}-{nonce}",
+                    pure=False,
+                    retries=1,
+                )
+                submitted[fut] = (eunit.unit_id, eunit.kind, eunit.key)
+            return submitted
+
+        def submit_trainings() -> dict[Any, tuple[str, str, str]]:
+            # Each training goes to a worker with a thread no other training holds, and no
+            # more are submitted than there are such threads: Dask pins a task to a worker when
+            # it is submitted, so an hour-long training sent behind another one would wait for
+            # it there while other workers fly short episodes. The next one is submitted when
+            # a training finishes (or the cluster grows), to the worker that has room.
+            submitted: dict[Any, tuple[str, str, str]] = {}
+            room = dict(client.nthreads())
+            for unit_id, fut in train_futures.items():
+                if not fut.done() and placed.get(unit_id) in room:
+                    room[placed[unit_id]] -= 1
+            while waiting and (not room or max(room.values()) > 0):
+                unit = waiting.pop(0)
+                worker = max(room, key=room.__getitem__) if room else None  # None: no worker yet
+                if worker is not None:
+                    room[worker] -= 1
+                fut = client.submit(
+                    run_train_unit,
+                    unit,
+                    cfg,
+                    urls,
+                    root,
+                    key=f"{unit.unit_id}-{nonce}",
+                    pure=False,
+                    priority=10,
+                    retries=1,
+                    workers=None if worker is None else [worker],
+                    allow_other_workers=worker is not None,  # a lost worker's runs elsewhere
+                )
+                train_futures[unit.unit_id] = fut
+                if worker is not None:
+                    placed[unit.unit_id] = worker
+                submitted[fut] = (unit.unit_id, "train", unit.key)
+                submitted.update(submit_evals(unit.unit_id, fut))
+            return submitted
+
+        def refill(record: UnitRecord) -> dict[Any, tuple[str, str, str]]:
+            return submit_trainings() if waiting else {}
+
+        to_train = {u.unit_id for u in todo_train}
+        for upstream_id in list(evals_of):  # baselines, and checkpoints trained earlier
+            if upstream_id not in to_train:
+                futures.update(submit_evals(upstream_id, records.get(upstream_id)))
+        futures.update(submit_trainings())
         for rec in drive(
-            client, futures, store, label="ablation", progress=progress, on_record=on_record
+            client,
+            futures,
+            store,
+            label="ablation",
+            progress=progress,
+            on_record=on_record,
+            refill=refill,
+            total=len(todo_train) + len(todo_eval),
         ):
             records[rec.unit_id] = rec
             ran.append(rec.unit_id)

@@ -160,6 +160,8 @@ def drive(
     label: str = "units",
     progress: bool = True,
     on_record: Callable[[UnitRecord], None] | None = None,
+    refill: Callable[[UnitRecord], Mapping[Any, tuple[str, str, str]]] | None = None,
+    total: int | None = None,
 ) -> list[UnitRecord]:
     """Wait for futures as they finish and collect one record per unit.
 
@@ -174,6 +176,9 @@ def drive(
         label: Progress bar label.
         progress: Show a progress bar (rich, on stderr).
         on_record: Called with each record as it arrives.
+        refill: Called with each record as it arrives; the futures it returns (same form as
+            ``futures``) are waited for too (work submitted as earlier work finishes).
+        total: Units the progress bar counts (default: ``len(futures)``).
 
     Returns:
         The records, in the order the units finished.
@@ -183,9 +188,11 @@ def drive(
     records: list[UnitRecord] = []
     if not futures:
         return records
-    with _bar(label, len(futures), enabled=progress) as advance:
-        for future in as_completed(list(futures)):
-            unit_id, kind, key = futures[future]
+    meta = dict(futures)
+    with _bar(label, total or len(meta), enabled=progress) as advance:
+        pending = as_completed(list(meta))
+        for future in pending:
+            unit_id, kind, key = meta.pop(future)
             try:
                 record = future.result()
                 if not isinstance(record, UnitRecord):
@@ -198,6 +205,10 @@ def drive(
             if on_record is not None:
                 on_record(record)
             advance(record)
+            if refill is not None:
+                for more, unit in refill(record).items():
+                    meta[more] = unit
+                    pending.add(more)
     return records
 
 

@@ -17,6 +17,7 @@ from typing import Any
 
 import httpx
 import pytest
+from distributed.diagnostics.plugin import SchedulerPlugin
 
 from pipelines.store import ResultStore
 from tests.helpers.tiny_incidents import write_tiny_catalog
@@ -206,6 +207,60 @@ def test_ablation_end_to_end_with_a_killed_worker_then_noop(
     bad = CliRunner().invoke(cli, [*args, "--sampled-tasks", "3"])
     assert bad.exit_code == 2
     assert "--sampled-tasks 3" in bad.output
+
+
+class _TrainingsPerWorker(SchedulerPlugin):
+    """Scheduler plugin: the most trainings a worker held at once beyond its threads."""
+
+    name = "trainings-per-worker"
+
+    def __init__(self) -> None:
+        self.excess = 0
+        self.workers: set[str] = set()
+        self.scheduler: Any = None
+
+    async def start(self, scheduler: Any) -> None:
+        self.scheduler = scheduler
+
+    def transition(self, key: Any, start: str, finish: str, *args: Any, **kwargs: Any) -> None:
+        if finish != "processing" or not str(key).startswith("train-"):
+            return
+        ws = self.scheduler.tasks[key].processing_on
+        held = sum(str(ts.key).startswith("train-") for ts in ws.processing)
+        self.excess = max(self.excess, held - ws.nthreads)
+        self.workers.add(ws.address)
+
+
+@pytest.mark.e2e
+def test_no_training_waits_on_a_worker_behind_another(
+    twins: Path, tmp_path: Path, client: Any
+) -> None:
+    """Three trainings on two one-thread workers: the third is sent when one finishes, to that
+    worker, not queued at submission behind a running one (where Dask would leave it while
+    the other worker flies episodes)."""
+    from dataclasses import replace
+
+    from pipelines.ablation import run_ablation
+
+    client.wait_for_workers(2, timeout=60)
+    client.register_plugin(_TrainingsPerWorker())
+    try:
+        cfg = replace(_config(twins, tmp_path / "three"), variants=("base",), n_seeds=3, n_spawns=1)
+        result = run_ablation(cfg, client, progress=False)
+
+        def seen(dask_scheduler: Any) -> tuple[int, int]:
+            mine = dask_scheduler.plugins[_TrainingsPerWorker.name]
+            return mine.excess, len(mine.workers)
+
+        excess, n_workers = client.run_on_scheduler(seen)
+    finally:
+        client.unregister_scheduler_plugin(_TrainingsPerWorker.name)
+    assert result.ok, [result.records[u].error for u in result.failed]
+    assert sorted(u for u, r in result.records.items() if r.kind == "train") == [
+        "train-base-s0", "train-base-s1", "train-base-s2"
+    ]  # fmt: skip
+    assert excess == 0  # never a training queued behind another on a worker
+    assert n_workers == 2  # both workers trained
 
 
 @pytest.mark.parametrize(
