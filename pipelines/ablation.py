@@ -969,11 +969,8 @@ def run_ablation(
             return submitted
 
         def submit_trainings() -> dict[Any, tuple[str, str, str]]:
-            # Each training goes to a worker with a thread no other training holds, and no
-            # more are submitted than there are such threads: Dask pins a task to a worker when
-            # it is submitted, so an hour-long training sent behind another one would wait for
-            # it there while other workers fly short episodes. The next one is submitted when
-            # a training finishes (or the cluster grows), to the worker that has room.
+            # As many as there are threads no training holds, each to such a worker (the
+            # module docstring says why); called again as units finish or workers join.
             submitted: dict[Any, tuple[str, str, str]] = {}
             room = dict(client.nthreads())
             for unit_id, fut in train_futures.items():
