@@ -106,6 +106,9 @@ class AblationConfig:
         out_dir: Results store and report folder.
         variants: Reward variants to train.
         n_seeds: Training seeds per variant.
+        variant_seeds: ``(variant, n)`` pairs: these variants train ``n`` seeds instead of
+            ``n_seeds``, the first ``n`` of the same seeds (a variant added to a store later,
+            on a smaller budget of time, keeps the others' seeds and episodes).
         seed: Entropy of the root ``SeedSequence``.
         train_task: Task the policies train on.
         tasks: Tasks evaluated.
@@ -148,6 +151,7 @@ class AblationConfig:
     out_dir: Path
     variants: tuple[str, ...] = ALL_VARIANTS
     n_seeds: int = 3
+    variant_seeds: tuple[tuple[str, int], ...] = ()
     seed: int = 0
     train_task: int = 2
     tasks: tuple[int, ...] = (1, 2, 3, 4, 5)
@@ -191,6 +195,13 @@ class AblationConfig:
             )
         if self.n_seeds < 1 or self.n_spawns < 1 or self.timesteps < 1:
             raise PipelineError("--seeds, --spawns and --timesteps must be >= 1")
+        named = [v for v, _ in self.variant_seeds]
+        for variant, n in self.variant_seeds:
+            if variant not in self.variants or named.count(variant) > 1 or n < 1:
+                raise PipelineError(
+                    f"--variant-seeds {variant}={n}: give each of --variants "
+                    f"{','.join(self.variants)} at most once, with 1 or more seeds"
+                )
         if not self.tasks or any(t < 1 or t > 5 for t in (*self.tasks, self.train_task)):
             raise PipelineError("tasks are 1..5")
         if "@" not in self.twin:
@@ -205,6 +216,10 @@ class AblationConfig:
                 f"--sampled-tasks {','.join(map(str, bad_tasks))}: not among the evaluated "
                 f"--tasks {','.join(map(str, self.tasks))}"
             )
+
+    def seeds_of(self, variant: str) -> int:
+        """How many training seeds ``variant`` has (``variant_seeds``, else ``n_seeds``)."""
+        return dict(self.variant_seeds).get(variant, self.n_seeds)
 
 
 @dataclass(frozen=True)
@@ -411,7 +426,7 @@ def plan_ablation(cfg: AblationConfig) -> AblationPlan:
         out_dir=Path(cfg.out_dir).resolve(),
         twin=pin_twin(Path(cfg.twins_dir), cfg.twin),
     )
-    seeds = derive_seeds(cfg.seed, cfg.n_seeds)
+    seeds = derive_seeds(cfg.seed, max(cfg.seeds_of(v) for v in cfg.variants))
     params = _train_params(cfg)
     train: list[TrainUnit] = []
     evals: list[EvalUnit] = []
@@ -428,7 +443,7 @@ def plan_ablation(cfg: AblationConfig) -> AblationPlan:
         "shaping_gamma": _shaping_gamma(cfg),
     }
     for variant in cfg.variants:
-        for i, seed in enumerate(seeds.train):
+        for i, seed in enumerate(seeds.train[: cfg.seeds_of(variant)]):
             unit_id = f"train-{variant}-s{i}"
             key = stable_key({"kind": "train", "variant": variant, "seed": seed, **params})
             train.append(TrainUnit(unit_id, key, variant, i, seed, cfg.out_dir / "runs" / unit_id))
@@ -1083,8 +1098,9 @@ def results_section(out_dir: Path, command: str = "") -> str:
     lines = [
         RESULTS_BEGIN,
         "",
-        f"## Reduced protocol: {len(cfg['variants'])} variants x {cfg['n_seeds']} seeds, "
-        f"{cfg['timesteps']:,} PPO steps, tasks {', '.join(map(str, cfg['tasks']))}",
+        f"## Reduced protocol: {len(cfg['variants'])} variants x {cfg['n_seeds']} seeds"
+        + "".join(f" ({v}: {n})" for v, n in cfg.get("variant_seeds", ()))
+        + f", {cfg['timesteps']:,} PPO steps, tasks {', '.join(map(str, cfg['tasks']))}",
         "",
         f"- Twin `{cfg['twin']}`; trained on task {cfg['train_task']}; scorer `{cfg['scorer']}`"
         f", prompt {cfg['prompt']}; extractor `{cfg['extractor']}`; PPO "

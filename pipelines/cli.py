@@ -177,6 +177,18 @@ def _tasks(text: str) -> tuple[int, ...]:
         raise click.BadParameter(f"{text!r}: give 1..5, a comma list, or 'all'") from None
 
 
+def _variant_seeds(
+    ctx: click.Context, param: click.Parameter, text: str
+) -> tuple[tuple[str, int], ...]:
+    pairs = []
+    for item in _csv(text):
+        variant, eq, n = item.partition("=")
+        if not eq or not n.strip().isdigit():
+            raise click.BadParameter(f"{item!r}: give VARIANT=N, comma-separated", ctx, param)
+        pairs.append((variant.strip(), int(n)))
+    return tuple(pairs)
+
+
 @cli.command()
 @click.option(
     "--twins",
@@ -201,6 +213,14 @@ def _tasks(text: str) -> tuple[int, ...]:
     help="Comma list of reward variants.",
 )
 @click.option("--seeds", "n_seeds", type=click.IntRange(min=1), default=3, show_default=True)
+@click.option(
+    "--variant-seeds",
+    default="none",
+    show_default=True,
+    callback=_variant_seeds,
+    help="VARIANT=N comma list: these variants train the first N of the seeds instead of "
+    "--seeds (their other units keep their keys).",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Root SeedSequence entropy.")
 @click.option("--train-task", type=click.IntRange(1, 5), default=2, show_default=True)
 @click.option("--tasks", default="all", show_default=True, help="Evaluated tasks: 1..5, list, all.")
@@ -266,6 +286,7 @@ def ablation(
     out: Path,
     variants: str,
     n_seeds: int,
+    variant_seeds: tuple[tuple[str, int], ...],
     seed: int,
     train_task: int,
     tasks: str,
@@ -310,6 +331,7 @@ def ablation(
         out_dir=out,
         variants=_csv(variants),
         n_seeds=n_seeds,
+        variant_seeds=variant_seeds,
         seed=seed,
         train_task=train_task,
         tasks=_tasks(tasks),

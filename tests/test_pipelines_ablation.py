@@ -208,6 +208,17 @@ def test_ablation_end_to_end_with_a_killed_worker_then_noop(
     assert bad.exit_code == 2
     assert "--sampled-tasks 3" in bad.output
 
+    # a variant on fewer seeds: the first of the same seeds, no unit trained or flown again
+    fewer_args = [*args, "--sampled-tasks", "2", "--variant-seeds", "vlm-final=1"]
+    fewer = CliRunner().invoke(cli, fewer_args)
+    assert fewer.exit_code == 0, fewer.output
+    assert "1 unit(s) ran" in fewer.output  # the report only
+    doc = (tmp_path / "results.md").read_text()
+    assert "2 variants x 2 seeds (vlm-final: 1), 48 PPO steps" in doc
+    ci_md = (report / "tables_ci.md").read_text()
+    assert "| base | 2 |" in ci_md
+    assert "| vlm-final | 1 |" in ci_md
+
 
 class _TrainingsPerWorker(SchedulerPlugin):
     """Scheduler plugin: the most trainings a worker held at once beyond its threads."""
@@ -266,7 +277,10 @@ def test_no_training_waits_on_a_worker_behind_another(
 @pytest.mark.parametrize(
     ("option", "named"),
     [(["--threads", "0"], "--threads"), (["--vec", "threads"], "--vec"),
-     (["--sampled-tasks", "3", "--tasks", "2"], "--sampled-tasks 3")],
+     (["--sampled-tasks", "3", "--tasks", "2"], "--sampled-tasks 3"),
+     (["--variants", "base", "--variant-seeds", "vlm-final=2"], "--variant-seeds vlm-final=2"),
+     (["--variant-seeds", "base=0"], "--variant-seeds base=0"),
+     (["--variant-seeds", "base:2"], "--variant-seeds")],
 )  # fmt: skip
 def test_ablation_cli_names_a_bad_option_before_it_starts(
     tmp_path: Path, option: list[str], named: str
@@ -340,3 +354,33 @@ def test_sigterm_stops_the_command_and_the_servers_it_started(twins: Path, tmp_p
     from pipelines.store import ResultStore
 
     assert ResultStore(out).get("train-base-s0") is None  # nothing half-recorded as done
+
+
+def test_a_variant_on_fewer_seeds_keeps_the_others_units(
+    served_twins: Path, tmp_path: Path
+) -> None:
+    """``variant_seeds``: that variant's units are the first of the full plan's, with their keys;
+    every other unit is unchanged; the seeds are the same SeedSequence children."""
+    from dataclasses import replace
+
+    from pipelines.ablation import derive_seeds, plan_ablation
+    from tests.helpers.served_twin import TWIN_ID, VERSION
+
+    cfg = replace(
+        _config(served_twins, tmp_path / "out"), twin=f"{TWIN_ID}@{VERSION}", n_seeds=3,
+        sampled_tasks=(2,),
+    )  # fmt: skip
+    full = plan_ablation(cfg)
+    fewer = plan_ablation(replace(cfg, variant_seeds=(("vlm-final", 1),)))
+    keys = {u.unit_id: u.key for u in (*full.train, *full.evals)}
+    kept = {u.unit_id: u.key for u in (*fewer.train, *fewer.evals)}
+    dropped = ("vlm-final-s1", "vlm-final-s2")
+    assert kept == {u: k for u, k in keys.items() if not any(d in u for d in dropped)}
+    assert [u.unit_id for u in fewer.train] == [
+        "train-base-s0", "train-base-s1", "train-base-s2", "train-vlm-final-s0"
+    ]  # fmt: skip
+    assert fewer.seeds == full.seeds == derive_seeds(7, 3)
+
+    one = plan_ablation(replace(cfg, variants=("base",), n_seeds=5, variant_seeds=(("base", 2),)))
+    assert one.seeds.train == derive_seeds(7, 5).train[:2]
+    assert [u.key for u in one.train] == [u.key for u in full.train[:2]]
