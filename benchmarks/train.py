@@ -24,6 +24,12 @@ batch 400, 20 epochs) in one run, one configuration after the other, against one
 * ``after/subproc``: the same with the four envs in four processes (``SubprocVecEnv``),
   what ``vec="auto"`` picks on a machine with more cores than envs.
 
+* ``after@glibc``: ``after`` in a subprocess of this script that leaves glibc's malloc
+  as it starts (``--glibc-malloc``), where every other configuration of this process runs
+  with :func:`agent.rl.heap.keep_heap`, as ``agent.rl.train.train`` does: the memory an
+  update frees is kept for the next instead of faulting in afresh. It uses this run's server
+  (whose CPU it does not count).
+
 * ``dask``: the Dask ablation's training loop where it runs, in a worker of a one-worker local
   cluster (``pipelines.cluster.connect``): the four envs one after the other, one torch
   thread (``python -m pipelines ablation``'s defaults); ``dask-threads``: the same with
@@ -61,6 +67,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import io
 import os
 import platform
@@ -70,7 +77,7 @@ import sys
 import tarfile
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -86,6 +93,7 @@ import torch  # noqa: E402
 from gymnasium import spaces  # noqa: E402
 
 from agent.rl.config import PPOHyperparams, TrainConfig  # noqa: E402
+from agent.rl.heap import keep_heap  # noqa: E402
 from agent.rl.train import configure_threads, make_env, make_model, make_vec_env  # noqa: E402
 
 
@@ -161,8 +169,18 @@ def _learn(model: Any, env: Any, timesteps: int, server_pid: int) -> dict[str, f
     return {"wall": timesteps / wall, "cpu": timesteps / max(cpu1 - cpu0, 1e-9)}
 
 
+#: ``--glibc-malloc``: no :func:`agent.rl.heap.keep_heap` in this process.
+GLIBC_MALLOC = False
+
+
+def _setup(threads: int) -> None:
+    configure_threads(threads)
+    if not GLIBC_MALLOC:
+        keep_heap()
+
+
 def bench_config(cfg: TrainConfig, timesteps: int, server_pid: int) -> dict[str, float]:
-    configure_threads(cfg.torch_threads)
+    _setup(cfg.torch_threads)
     env = make_vec_env(cfg)
     model = make_model(cfg, env, "cpu")
     return _learn(model, env, timesteps, server_pid)
@@ -171,7 +189,7 @@ def bench_config(cfg: TrainConfig, timesteps: int, server_pid: int) -> dict[str,
 def bench_floor(cfg: TrainConfig, timesteps: int) -> dict[str, float]:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    configure_threads(cfg.torch_threads)
+    _setup(cfg.torch_threads)
     env = DummyVecEnv([DummyTrackEnv] * cfg.n_envs)
     return _learn(make_model(cfg, env, "cpu"), env, timesteps, 0)
 
@@ -266,6 +284,38 @@ def bench_revision(rev: str, timesteps: int) -> dict[str, dict[str, float]]:
     return out
 
 
+_AFTER_LINE = re.compile(
+    r"^after/(base|vlm-final)\s*:\s*([\d.]+) steps/s wall,\s*([\d.]+) per CPU-s"
+)
+
+
+def bench_glibc_malloc(
+    url: str, twin: str, args: argparse.Namespace
+) -> dict[str, dict[str, float]]:
+    """``after`` (both variants) in a subprocess of this script with ``--glibc-malloc``.
+
+    Raises:
+        RuntimeError: When it fails or prints no figures.
+    """
+    argv = [
+        sys.executable, __file__, "--only", "after", "--before-rev", "none", "--glibc-malloc",
+        "--server", url, "--twin", twin, "--timesteps", str(args.timesteps),
+        "--scorer", args.scorer, "--task", str(args.task),
+    ]  # fmt: skip
+    run = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True)
+    if run.returncode:
+        tail = (run.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"--glibc-malloc run failed: {tail}")
+    out = {}
+    for text in run.stdout.splitlines():
+        m = _AFTER_LINE.match(text)
+        if m:
+            out[f"after@glibc/{m[1]}"] = {"wall": float(m[2]), "cpu": float(m[3])}
+    if len(out) != 2:
+        raise RuntimeError(f"--glibc-malloc run printed no figures: {run.stdout!r}")
+    return out
+
+
 def _priors(name: str, rev: str) -> list[str]:
     """The configurations a line is compared with: for ``after``, ``before`` of its variant
     and the old revision's; for ``dask`` and ``dask-threads``, their ``@nanny-malloc``."""
@@ -274,7 +324,9 @@ def _priors(name: str, rev: str) -> list[str]:
         return [f"{name.rsplit('/', 1)[0]}@nanny-malloc/{variant}"]
     if not name.startswith("after"):
         return []
-    return [f"before/{variant}", f"before@{rev}/{variant}"]
+    if name.startswith("after@glibc"):
+        return [f"before@{rev}/{variant}"]
+    return [f"before/{variant}", f"before@{rev}/{variant}", f"after@glibc/{variant}"]
 
 
 def _line(name: str, r: dict[str, float], results: dict[str, dict[str, float]], rev: str) -> str:
@@ -299,6 +351,7 @@ def _round(
     timesteps: int,
     pid: int,
     rev: str | None,
+    glibc: Callable[[], dict[str, dict[str, float]]] | None = None,
 ) -> dict[str, dict[str, float]]:
     """One pass over the configurations, printing a line each; ``{name: rates}``."""
     results: dict[str, dict[str, float]] = {}
@@ -309,6 +362,13 @@ def _round(
                 print(_line(name, rates, results, rev), flush=True)
         except (OSError, RuntimeError) as exc:
             print(f"before@{rev}: skipped ({exc})", flush=True)
+    if glibc is not None:
+        try:
+            for name, rates in glibc().items():
+                results[name] = rates
+                print(_line(name, rates, results, str(rev)), flush=True)
+        except (OSError, RuntimeError) as exc:
+            print(f"after@glibc: skipped ({exc})", flush=True)
     if "floor" in only:
         for name, cfg in (("floor", before), ("floor, after learner", after)):
             results[name] = bench_floor(cfg, timesteps)
@@ -358,7 +418,8 @@ def main() -> None:
     ap.add_argument(
         "--only",
         default="before@REV,floor,before,after,after/dummy,after/subproc",
-        help="configurations to run (also: dask, dask-threads and their @nanny-malloc)",
+        help="configurations to run (also: after@glibc, dask, dask-threads and their "
+        "@nanny-malloc)",
     )
     ap.add_argument(
         "--repeat", type=int, default=1, help="rounds over every configuration (medians printed)"
@@ -368,7 +429,14 @@ def main() -> None:
         default=BEFORE_REV,
         help="the old revision measured as before@REV ('none': skip it)",
     )
+    ap.add_argument(
+        "--glibc-malloc",
+        action="store_true",
+        help="leave glibc's malloc as it starts (no agent.rl.heap.keep_heap)",
+    )
     args = ap.parse_args()
+    global GLIBC_MALLOC
+    GLIBC_MALLOC = args.glibc_malloc
     only = set(args.only.split(","))
     rev = None if args.before_rev == "none" or "before@REV" not in only else args.before_rev
     print(
@@ -405,7 +473,12 @@ def main() -> None:
         for k in range(args.repeat):
             if args.repeat > 1:
                 print(f"round {k + 1} of {args.repeat} (load {_load()})", flush=True)
-            rounds.append(_round(only, configs, before, after, args.timesteps, pid, rev))
+            glibc = (
+                functools.partial(bench_glibc_malloc, url, twin, args)
+                if "after@glibc" in only
+                else None
+            )
+            rounds.append(_round(only, configs, before, after, args.timesteps, pid, rev, glibc))
         if args.repeat > 1:
             _medians(rounds, str(rev))
     print(f"load after: {_load()}")

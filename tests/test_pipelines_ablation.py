@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import platform
 import signal
 import subprocess
 import sys
@@ -339,6 +340,7 @@ def test_sigterm_stops_the_command_and_the_servers_it_started(twins: Path, tmp_p
         assert progress.is_file(), proc.communicate(timeout=30)[0]  # training is under way
         run = json.loads((out / "runs" / "train-base-s0" / "run.json").read_text())
         assert (run["torch_threads"], run["vec_resolved"]) == (2, "thread")  # --threads, --vec
+        assert run["malloc_heap_kept"] == (platform.libc_ver()[0] == "glibc")  # agent.rl.heap
         (log,) = (out / "servers").glob("twinserver-*.log")
         url = f"http://127.0.0.1:{log.stem.rsplit('-', 1)[1]}"
         assert httpx.get(f"{url}/healthz", timeout=5).status_code == 200

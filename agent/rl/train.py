@@ -45,6 +45,7 @@ import numpy as np
 
 from agent.errors import ConfigError
 from agent.rl.config import TrainConfig
+from agent.rl.heap import keep_heap
 from agent.rl.policies import FireTwinPolicy, policy_kwargs
 from agent.sim.env import EnvConfig, FireTwinTrackEnv
 from agent.sim.reward import get_variant
@@ -254,6 +255,7 @@ def _run_metadata(cfg: TrainConfig, pinned_twin: str, device: str) -> dict[str, 
     d["device_resolved"] = device
     d["vec_resolved"] = cfg.resolved_vec
     d["sb3_n_steps_per_env"] = cfg.ppo.n_steps // cfg.n_envs
+    d["malloc_heap_kept"] = keep_heap()
     reward = cfg.reward()
     d["prompt_text"] = reward.prompt_text
     d["shaping_gamma_resolved"] = reward.gamma
@@ -383,6 +385,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> TrainResult:
     """
     cfg.validate()
     configure_threads(cfg.torch_threads)
+    keep_heap()  # the update's memory reused, not faulted in afresh (agent.rl.heap)
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecTransposeImage
 
