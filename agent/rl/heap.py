@@ -8,9 +8,10 @@ fresh ``mmap``, and hands the free top of a heap back to the kernel past its tri
 (twice that); either way the next minibatch's memory comes back as new pages that fault in
 one at a time, at about 4 µs a page on this project's 2-vCPU VM. Which blocks the dynamic
 threshold catches depends on the order threads allocate in, so it changes between processes:
-the same update on the same data took 17 faults in one process and 200,000-370,000 in the
-next, about half a CPU-second of an 11-second update (``benchmarks/train.py`` measures the
-loop with and without this; docs/agent.md, *Training*).
+the same update on the same data took 17-1,600 faults in some processes and 100,000-380,000
+in others, 0.3-1.0 s of system time in an update of 11-16 s on a loaded box
+(``benchmarks/train.py`` measures the loop with and without this; docs/agent.md,
+*Training*).
 
 :func:`keep_heap` fixes both thresholds with ``mallopt``: blocks up to 32 MiB (glibc's ceiling
 for the dynamic threshold, and half a thread arena's heap) come from the heap, and up to
