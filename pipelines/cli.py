@@ -177,14 +177,14 @@ def _tasks(text: str) -> tuple[int, ...]:
         raise click.BadParameter(f"{text!r}: give 1..5, a comma list, or 'all'") from None
 
 
-def _variant_seeds(
-    ctx: click.Context, param: click.Parameter, text: str
-) -> tuple[tuple[str, int], ...]:
+def _variant_seeds(text: str) -> tuple[tuple[str, int], ...]:
     pairs = []
     for item in _csv(text):
         variant, eq, n = item.partition("=")
         if not eq or not n.strip().isdigit():
-            raise click.BadParameter(f"{item!r}: give VARIANT=N, comma-separated", ctx, param)
+            raise click.BadParameter(
+                f"{item!r}: give VARIANT=N, comma-separated", param_hint="'--variant-seeds'"
+            )
         pairs.append((variant.strip(), int(n)))
     return tuple(pairs)
 
@@ -217,7 +217,6 @@ def _variant_seeds(
     "--variant-seeds",
     default="none",
     show_default=True,
-    callback=_variant_seeds,
     help="VARIANT=N comma list: these variants train the first N of the seeds instead of "
     "--seeds (their other units keep their keys).",
 )
@@ -286,7 +285,7 @@ def ablation(
     out: Path,
     variants: str,
     n_seeds: int,
-    variant_seeds: tuple[tuple[str, int], ...],
+    variant_seeds: str,
     seed: int,
     train_task: int,
     tasks: str,
@@ -331,7 +330,7 @@ def ablation(
         out_dir=out,
         variants=_csv(variants),
         n_seeds=n_seeds,
-        variant_seeds=variant_seeds,
+        variant_seeds=_variant_seeds(variant_seeds),
         seed=seed,
         train_task=train_task,
         tasks=_tasks(tasks),

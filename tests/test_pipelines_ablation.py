@@ -216,6 +216,7 @@ def test_ablation_end_to_end_with_a_killed_worker_then_noop(
     assert "1 unit(s) ran" in fewer.output  # the report only
     doc = (tmp_path / "results.md").read_text()
     assert "2 variants x 2 seeds (vlm-final: 1), 48 PPO steps" in doc
+    assert "--variant-seeds vlm-final=1 " in doc  # the command that regenerates it
     ci_md = (report / "tables_ci.md").read_text()
     assert "| base | 2 |" in ci_md
     assert "| vlm-final | 1 |" in ci_md
