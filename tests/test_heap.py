@@ -12,39 +12,18 @@ import pytest
 
 from tests.helpers.cli import REPO
 
-#: Page faults per round of a 16 MiB buffer taken, touched and given back (a PPO minibatch's
-#: activations in miniature), on the main thread and on a second thread (its own arena),
-#: before and after ``keep_heap``. Run in a fresh process: the setting is process-wide.
+#: The faults of a reused 16 MiB buffer (tests/helpers/malloc_faults.py) on the main thread and
+#: on a second thread (its own arena), before and after ``keep_heap``. Run in a fresh process:
+#: the setting is process-wide.
 _PROBE = """
-import ctypes, json, resource, sys, threading
+import json
 from agent.rl.heap import keep_heap
+from tests.helpers.malloc_faults import reused_buffer_faults as on_main
+from tests.helpers.malloc_faults import reused_buffer_faults_on_thread as on_thread
 
-libc = ctypes.CDLL(None)
-libc.malloc.restype = ctypes.c_void_p
-libc.malloc.argtypes = [ctypes.c_size_t]
-libc.free.argtypes = [ctypes.c_void_p]
-SIZE = 16 << 20
-
-def faults():
-    def once():
-        buf = libc.malloc(SIZE)
-        ctypes.memset(buf, 1, SIZE)  # touch every page
-        libc.free(buf)
-    once(); once()
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-    for _ in range(10):
-        once()
-    return (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 10
-
-def on_thread():
-    out = []
-    t = threading.Thread(target=lambda: out.append(faults()))
-    t.start(); t.join()
-    return out[0]
-
-result = {"default": [faults(), on_thread()]}
+result = {"default": [on_main(), on_thread()]}
 result["kept"] = keep_heap()
-result["after"] = [faults(), on_thread()]
+result["after"] = [on_main(), on_thread()]
 result["again"] = keep_heap()
 print(json.dumps(result))
 """

@@ -11,29 +11,10 @@ import pytest
 
 
 def _worker_malloc() -> tuple[str | None, float]:
-    """In a worker: its ``MALLOC_TRIM_THRESHOLD_``, and the page faults of one 16 MiB buffer
-    taken and given back again and again (a PPO minibatch's activations, in miniature)."""
-    import ctypes
-    import resource
+    """In a worker: its ``MALLOC_TRIM_THRESHOLD_``, and the page faults of a reused buffer."""
+    from tests.helpers.malloc_faults import reused_buffer_faults
 
-    libc = ctypes.CDLL(None)
-    libc.malloc.restype = ctypes.c_void_p
-    libc.malloc.argtypes = [ctypes.c_size_t]
-    libc.free.argtypes = [ctypes.c_void_p]
-    size = 16 << 20
-
-    def once() -> None:
-        buf = libc.malloc(size)
-        ctypes.memset(buf, 1, size)  # touch every page
-        libc.free(buf)
-
-    once()
-    once()
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-    for _ in range(10):
-        once()
-    faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 10
-    return os.environ.get("MALLOC_TRIM_THRESHOLD_"), faults
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_"), reused_buffer_faults()
 
 
 @pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's malloc only")
