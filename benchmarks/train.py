@@ -266,21 +266,46 @@ def bench_revision(rev: str, timesteps: int) -> dict[str, dict[str, float]]:
     runs = [["--timesteps", str(timesteps)]]
     if not (tree / ".numba_cache").is_dir():  # its kernels compiled once, outside the timing
         runs.insert(0, warm)
-    out: dict[str, dict[str, float]] = {}
+    label = f"{rev}'s benchmarks/train.py"
     for argv in runs:
-        run = subprocess.run(
-            [sys.executable, str(script), *argv], cwd=tree, env=env, capture_output=True, text=True
-        )
-        if run.returncode:
-            tail = (run.stderr.strip().splitlines() or ["no output"])[-1]
-            raise RuntimeError(f"{rev}'s benchmarks/train.py failed: {tail}")
-    for text in run.stdout.splitlines():
-        m = _REV_LINE.match(text)
+        stdout = _run_script([str(script), *argv], tree, env, label)
+    return _figures(
+        stdout,
+        _REV_LINE,
+        lambda m: f"floor@{rev}" if m == "dummy" else f"before@{rev}/{m}",
+        3,
+        label,
+    )
+
+
+def _run_script(argv: list[str], cwd: Path, env: dict[str, str] | None, label: str) -> str:
+    """``python ARGV`` in ``cwd``; its stdout.
+
+    Raises:
+        RuntimeError: Naming ``label`` and the last line of its stderr, when it fails.
+    """
+    run = subprocess.run([sys.executable, *argv], cwd=cwd, env=env, capture_output=True, text=True)
+    if run.returncode:
+        tail = (run.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"{label} failed: {tail}")
+    return run.stdout
+
+
+def _figures(
+    stdout: str, line: re.Pattern[str], name: Callable[[str], str], count: int, label: str
+) -> dict[str, dict[str, float]]:
+    """``{name(group 1): {"wall": group 2, "cpu": group 3}}`` from the lines ``line`` matches.
+
+    Raises:
+        RuntimeError: When there are not ``count`` of them.
+    """
+    out = {}
+    for text in stdout.splitlines():
+        m = line.match(text)
         if m:
-            name = f"floor@{rev}" if m[1] == "dummy" else f"before@{rev}/{m[1]}"
-            out[name] = {"wall": float(m[2]), "cpu": float(m[3])}
-    if len(out) != 3:
-        raise RuntimeError(f"{rev}'s benchmarks/train.py printed no figures: {run.stdout!r}")
+            out[name(m[1])] = {"wall": float(m[2]), "cpu": float(m[3])}
+    if len(out) != count:
+        raise RuntimeError(f"{label} printed no figures: {stdout!r}")
     return out
 
 
@@ -298,22 +323,13 @@ def bench_glibc_malloc(
         RuntimeError: When it fails or prints no figures.
     """
     argv = [
-        sys.executable, __file__, "--only", "after", "--before-rev", "none", "--glibc-malloc",
+        __file__, "--only", "after", "--before-rev", "none", "--glibc-malloc",
         "--server", url, "--twin", twin, "--timesteps", str(args.timesteps),
         "--scorer", args.scorer, "--task", str(args.task),
     ]  # fmt: skip
-    run = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True)
-    if run.returncode:
-        tail = (run.stderr.strip().splitlines() or ["no output"])[-1]
-        raise RuntimeError(f"--glibc-malloc run failed: {tail}")
-    out = {}
-    for text in run.stdout.splitlines():
-        m = _AFTER_LINE.match(text)
-        if m:
-            out[f"after@glibc/{m[1]}"] = {"wall": float(m[2]), "cpu": float(m[3])}
-    if len(out) != 2:
-        raise RuntimeError(f"--glibc-malloc run printed no figures: {run.stdout!r}")
-    return out
+    label = "--glibc-malloc run"
+    stdout = _run_script(argv, ROOT, None, label)
+    return _figures(stdout, _AFTER_LINE, lambda m: f"after@glibc/{m}", 2, label)
 
 
 def _priors(name: str, rev: str) -> list[str]:
