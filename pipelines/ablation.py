@@ -810,7 +810,8 @@ def run_report_unit(
     store = ResultStore(store_root)
     tick = time.perf_counter()
     episodes = [r for r in records if r.status == "ok" and r.kind in ("eval", "baseline")]
-    traces = [_load_trace(r) for r in sorted(episodes, key=lambda r: r.unit_id)]
+    episodes = sorted(episodes, key=lambda r: r.unit_id)
+    traces = [_load_trace(r) for r in episodes]
     contexts = _contexts(cfg, seeds, _url(servers), sorted({t.task for t in traces}))
     final = store.root / "report"
     tmp = Path(tempfile.mkdtemp(prefix=".report.tmp-", dir=store.root))
@@ -818,6 +819,8 @@ def run_report_unit(
         rows = [t.row() for t in traces]
         written = report.write_tables(tmp, rows, replace_methods=True)
         written += report.write_seed_tables(tmp, rows)
+        trained = [row for row, r in zip(rows, episodes, strict=True) if r.kind == "eval"]
+        written += report.write_paired_tables(tmp, trained)
         written += report.write_plots(tmp, traces, contexts)
         curves = _training_curves(store, cfg)
         if curves:
@@ -1129,6 +1132,14 @@ def results_section(out_dir: Path, command: str = "") -> str:
     if command:
         lines += ["", "```bash", command, "```"]
     lines += ["", tables.read_text().strip(), ""]
+    paired = out / "report" / "tables_paired.md"
+    if paired.is_file():  # a store reported before it was written has none
+        lines += [
+            "### Seed by seed, and each variant paired with `base`",
+            "",
+            paired.read_text().strip(),
+            "",
+        ]
     figures = sorted(p.name for p in (out / "report").glob("*.png"))
     shown = out / "report"
     if shown.is_absolute() and shown.is_relative_to(Path.cwd()):

@@ -272,6 +272,47 @@ def test_seed_summary_mean_and_student_t_interval() -> None:
     assert "| m | 3 | 50 ± " in ci_tables([s])
 
 
+def test_paired_with_base_seed_by_seed() -> None:
+    from agent.rl.report import paired_tables, paired_with_reference
+
+    def row(method: str, seed: int, spawn: int, fov: float, det: float | None) -> dict[str, object]:
+        return {
+            "method": method, "task": 2, "seed_index": seed, "spawn": spawn,
+            "total_reward": 1.0, "fire_in_view_pct": fov, "detection_step": det,
+            "detection_time_s": det, "distance_xy_m": 5.0, "runtime_s": 2.0,
+            "detection_wall_s": None, "collided": False,
+        }  # fmt: skip
+
+    rows = [
+        row("base", 0, 0, 50.0, 4.0), row("base", 0, 1, 50.0, 6.0),  # 100 %, 5 s, FOV 50
+        row("base", 1, 0, 20.0, None), row("base", 1, 1, 20.0, 8.0),  # 50 %, 8 s, FOV 20
+        row("base", 2, 0, 10.0, None), row("base", 2, 1, 10.0, None),  # 0 %, FOV 10
+        row("vlm", 0, 0, 30.0, 9.0), row("vlm", 0, 1, 30.0, None),  # 50 %, 9 s, FOV 30
+        row("vlm", 1, 0, 40.0, 2.0), row("vlm", 1, 1, 40.0, 4.0),  # 100 %, 3 s, FOV 40
+        row("vlm", 2, 0, 10.0, None), row("vlm", 2, 1, 10.0, None),  # 0 %, FOV 10
+        row("vlm-sampled", 0, 0, 1.0, None),  # no base-sampled to pair with
+        row("vlm", 3, 0, 99.0, 1.0),  # a seed base did not fly: left out of the pairs
+    ]  # fmt: skip
+    (p,) = paired_with_reference(rows)
+    assert (p.method, p.reference, p.seeds) == ("vlm", "base", (0, 1, 2))
+    assert (p.ahead, p.level, p.behind) == (1, 1, 1)
+    # detected: -50, +50, 0 points; t(0.975, 2) = 4.302653, s = 50
+    assert p.mean["detected_pct"] == pytest.approx(0.0)
+    assert p.ci95["detected_pct"] == pytest.approx(4.302653 * 50.0 / math.sqrt(3), rel=1e-6)
+    # time to detection: the two pairs where both detected, +4 and -5 s
+    assert p.n["detection_time_s"] == 2
+    assert p.mean["detection_time_s"] == pytest.approx(-0.5)
+    assert p.ci95["detection_time_s"] == pytest.approx(
+        12.706205 * math.sqrt(40.5) / math.sqrt(2), rel=1e-6
+    )
+    assert p.mean["fire_in_view_pct"] == pytest.approx((-20.0 + 20.0 + 0.0) / 3)
+    md = paired_tables(rows)
+    assert "| base | 2/2 (5.0 s) | 1/2 (8.0 s) | 0/2 |  |" in md
+    assert "| vlm | 1/2 (9.0 s) | 2/2 (3.0 s) | 0/2 | 1/1 (1.0 s) |" in md
+    assert "| vlm | base | 3 | 0 ± 124 | -0.5 ± 57.2 | 0.0 ± 49.7 | 1 / 1 / 1 |" in md
+    assert "vlm-sampled | base-sampled" not in md
+
+
 def test_hillshade_of_a_plane() -> None:
     flat = np.zeros((5, 6), dtype=np.float32)
     assert hillshade(flat, 30.0) == pytest.approx(np.full((5, 6), math.sin(math.radians(45))))

@@ -131,6 +131,12 @@ def test_ablation_end_to_end_with_a_killed_worker_then_noop(
     assert float(summary["base"]["fire_in_view_pct_mean"]) == pytest.approx(sum(per_seed) / 2)
     ci_md = (report / "tables_ci.md").read_text()
     assert "| base | 2 |" in ci_md
+    # each variant against base on the same seeds, in the report and in the doc
+    paired = list(csv.DictReader((report / "paired_summary.csv").read_text().splitlines()))
+    assert {(r["method"], r["reference"], r["pairs"]) for r in paired if r["task"] == "2"} == {
+        ("vlm-final", "base", "2")
+    }
+    assert "| vlm-final | base | 2 |" in (report / "tables_paired.md").read_text()
 
     # seeds: SeedSequence.spawn, recorded in the manifest and used by the training runs
     seeds = derive_seeds(7, 2)
@@ -181,6 +187,7 @@ def test_ablation_end_to_end_with_a_killed_worker_then_noop(
     assert doc.startswith("<!-- ablation-results:begin")
     assert "2 variants x 2 seeds, 48 PPO steps, tasks 2" in doc
     assert ci_md.strip() in doc
+    assert (report / "tables_paired.md").read_text().strip() in doc
     assert "python -m pipelines ablation" in doc
     assert "each training on 1 torch thread(s), envs `dummy`" in doc
 

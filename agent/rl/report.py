@@ -33,17 +33,22 @@ from twinbuilder.files import atomic_write_bytes, atomic_write_text
 __all__ = [
     "EPISODE_COLUMNS",
     "METRIC_COLUMNS",
+    "PAIRED_METRICS",
     "SEED_METRICS",
+    "PairedRow",
     "SeedSummaryRow",
     "SummaryRow",
     "ci_tables",
     "hillshade",
     "markdown_tables",
     "moving_average",
+    "paired_tables",
+    "paired_with_reference",
     "plot_training_curves",
     "read_episodes",
     "summarize",
     "summarize_over_seeds",
+    "write_paired_tables",
     "write_plots",
     "write_seed_tables",
     "write_tables",
@@ -449,33 +454,50 @@ def _ci95(values: NDArray[np.float64]) -> float:
     )
 
 
+def _seed_values(rows: Sequence[dict[str, Any]]) -> dict[str, float | None]:
+    """One seed's value of each :data:`SEED_METRICS` metric: its mean over the spawn points.
+
+    ``detected_pct`` is the share of its episodes that detected fire; every other metric
+    averages the episodes with a value (time to detection: those that detected), ``None``
+    where none has one.
+    """
+    values: dict[str, float | None] = {}
+    for key, _label, _digits in SEED_METRICS:
+        if key == "detected_pct":
+            hits = [r.get("detection_step") is not None for r in rows]
+            values[key] = 100.0 * sum(hits) / len(hits)
+            continue
+        vals = [float(r[key]) for r in rows if r.get(key) is not None]
+        values[key] = float(np.mean(vals)) if vals else None
+    return values
+
+
+_BySeed = dict[tuple[int, str], dict[int, list[dict[str, Any]]]]
+
+
+def _by_seed(rows: Iterable[dict[str, Any]]) -> _BySeed:
+    """Episode rows grouped by (task, method), then by ``seed_index`` (a baseline's: 0)."""
+    groups: _BySeed = {}
+    for row in rows:
+        group = groups.setdefault((int(row["task"]), str(row["method"])), {})
+        group.setdefault(int(row.get("seed_index") or 0), []).append(row)
+    return groups
+
+
 def summarize_over_seeds(rows: Iterable[dict[str, Any]]) -> list[SeedSummaryRow]:
     """Group episode rows by (task, method), then by ``seed_index``: mean and 95 % CI."""
-    groups: dict[tuple[int, str], list[dict[str, Any]]] = {}
-    for row in rows:
-        groups.setdefault((int(row["task"]), str(row["method"])), []).append(row)
     out: list[SeedSummaryRow] = []
-    for (task, method), group in sorted(groups.items()):
-        by_seed: dict[int, list[dict[str, Any]]] = {}
-        for r in group:
-            by_seed.setdefault(int(r.get("seed_index") or 0), []).append(r)
+    for (task, method), by_seed in sorted(_by_seed(rows).items()):
+        values = [_seed_values(seed_rows) for seed_rows in by_seed.values()]
         mean: dict[str, float] = {}
         ci: dict[str, float] = {}
         n: dict[str, int] = {}
         for key, _label, _digits in SEED_METRICS:
-            per_seed = []
-            for seed_rows in by_seed.values():
-                if key == "detected_pct":
-                    hits = [r.get("detection_step") is not None for r in seed_rows]
-                    per_seed.append(100.0 * sum(hits) / len(hits))
-                    continue
-                vals = [float(r[key]) for r in seed_rows if r.get(key) is not None]
-                if vals:
-                    per_seed.append(float(np.mean(vals)))
-            arr = np.asarray(per_seed, dtype=np.float64)
+            arr = np.asarray([v[key] for v in values if v[key] is not None], dtype=np.float64)
             mean[key] = float(arr.mean()) if arr.size else math.nan
             ci[key] = _ci95(arr)
             n[key] = int(arr.size)
+        group = [r for seed_rows in by_seed.values() for r in seed_rows]
         detected = sum(1 for r in group if r.get("detection_step") is not None)
         collided = sum(1 for r in group if r.get("collided"))
         out.append(
@@ -536,6 +558,190 @@ def write_seed_tables(out_dir: Path, rows: Sequence[dict[str, Any]]) -> list[Pat
     atomic_write_text(csv_path, buf.getvalue())
     md_path = out_dir / "tables_ci.md"
     atomic_write_text(md_path, ci_tables(summary))
+    return [csv_path, md_path]
+
+
+#: Metrics compared seed by seed with the reference method. Rewards are left out: each
+#: variant's reward is its own.
+PAIRED_METRICS = (
+    ("detected_pct", "Δ Detected (pts)", 0),
+    ("detection_time_s", "Δ Time to detection (sim s)", 1),
+    ("fire_in_view_pct", "Δ % time in FOV", 1),
+)
+
+
+@dataclass(frozen=True)
+class PairedRow:
+    """One trained method against the reference method on the same training seeds, one task.
+
+    An ablation's variants share their PPO seeds (the same initial weights, the same env
+    seeds), so seed ``i`` of a variant and seed ``i`` of ``base`` are a pair. Each metric's
+    per-seed values (as :func:`summarize_over_seeds` takes them) are subtracted pair by pair,
+    method minus reference; the mean and Student's t 95 % interval are over the pairs where
+    both have a value (time to detection: where both detected at least once).
+
+    Attributes:
+        method: Method label.
+        reference: The method it is paired with (``base``, or ``base-sampled`` for a
+            ``-sampled`` method).
+        task: Task id.
+        seeds: Seed indices both flew.
+        ahead: Pairs where the method detected from more spawns than the reference.
+        level: Pairs where both detected from as many.
+        behind: Pairs where it detected from fewer.
+        mean: Metric -> mean difference.
+        ci95: Metric -> half-width of the 95 % interval (``nan`` with fewer than two pairs).
+        n: Metric -> pairs with a difference.
+    """
+
+    method: str
+    reference: str
+    task: int
+    seeds: tuple[int, ...]
+    ahead: int
+    level: int
+    behind: int
+    mean: dict[str, float]
+    ci95: dict[str, float]
+    n: dict[str, int]
+
+
+def _reference_of(method: str, reference: str) -> str:
+    return f"{reference}-sampled" if method.endswith("-sampled") else reference
+
+
+def paired_with_reference(
+    rows: Iterable[dict[str, Any]], reference: str = "base"
+) -> list[PairedRow]:
+    """Each trained method against ``reference`` seed by seed (:class:`PairedRow`).
+
+    ``rows`` are the trained methods' episodes (a baseline has no seeds to pair). A method
+    whose reference did not fly that task, or shares no seed with it, gets no row.
+    """
+    groups = _by_seed(rows)
+    out: list[PairedRow] = []
+    for (task, method), by_seed in sorted(groups.items()):
+        ref = _reference_of(method, reference)
+        ref_seeds = groups.get((task, ref))
+        if method == ref or ref_seeds is None:
+            continue
+        seeds = tuple(sorted(set(by_seed) & set(ref_seeds)))
+        if not seeds:
+            continue
+        mine = {i: _seed_values(by_seed[i]) for i in seeds}
+        theirs = {i: _seed_values(ref_seeds[i]) for i in seeds}
+        mean: dict[str, float] = {}
+        ci: dict[str, float] = {}
+        n: dict[str, int] = {}
+        for key, _label, _digits in PAIRED_METRICS:
+            diffs = [
+                a - b
+                for i in seeds
+                if (a := mine[i][key]) is not None and (b := theirs[i][key]) is not None
+            ]
+            arr = np.asarray(diffs, dtype=np.float64)
+            mean[key] = float(arr.mean()) if arr.size else math.nan
+            ci[key] = _ci95(arr)
+            n[key] = int(arr.size)
+        signs = [
+            np.sign((mine[i]["detected_pct"] or 0.0) - (theirs[i]["detected_pct"] or 0.0))
+            for i in seeds
+        ]
+        out.append(
+            PairedRow(
+                method,
+                ref,
+                task,
+                seeds,
+                ahead=signs.count(1),
+                level=signs.count(0),
+                behind=signs.count(-1),
+                mean=mean,
+                ci95=ci,
+                n=n,
+            )
+        )
+    return out
+
+
+def _seed_cell(rows: Sequence[dict[str, Any]]) -> str:
+    hits = [r for r in rows if r.get("detection_step") is not None]
+    cell = f"{len(hits)}/{len(rows)}"
+    times = [float(r["detection_time_s"]) for r in hits if r.get("detection_time_s") is not None]
+    return cell + (f" ({np.mean(times):.1f} s)" if times else "")
+
+
+def paired_tables(rows: Sequence[dict[str, Any]], reference: str = "base") -> str:
+    """Per task: each trained method seed by seed, then paired with ``reference``.
+
+    ``rows`` are the trained methods' episodes, as for :func:`paired_with_reference`.
+    """
+    groups = _by_seed(rows)
+    paired = paired_with_reference(rows, reference)
+    lines: list[str] = []
+    for task in sorted({t for t, _m in groups}):
+        methods = sorted(m for t, m in groups if t == task)
+        seeds = sorted({i for (t, _m), by in groups.items() if t == task for i in by})
+        lines += [f"#### Task {task}", ""]
+        header = ["Method", *[f"Seed {i}" for i in seeds]]
+        lines.append("| " + " | ".join(header) + " |")
+        lines.append("|" + "|".join(["---"] + ["---:"] * len(seeds)) + "|")
+        for method in methods:
+            by = groups[(task, method)]
+            cells = [_seed_cell(by[i]) if i in by else "" for i in seeds]
+            lines.append(f"| {method} | " + " | ".join(cells) + " |")
+        rows_here = [p for p in paired if p.task == task]
+        if rows_here:
+            lines.append("")
+            header = [
+                "Method",
+                "Against",
+                "Seeds",
+                *[label for _k, label, _d in PAIRED_METRICS],
+                "Ahead / level / behind",
+            ]
+            lines.append("| " + " | ".join(header) + " |")
+            lines.append("|" + "|".join(["---", "---"] + ["---:"] * (len(header) - 2)) + "|")
+            for p in rows_here:
+                cells = [_ci_cell(p.mean[k], p.ci95[k], d) for k, _l, d in PAIRED_METRICS]
+                lines.append(
+                    f"| {p.method} | {p.reference} | {len(p.seeds)} | "
+                    + " | ".join(cells)
+                    + f" | {p.ahead} / {p.level} / {p.behind} |"
+                )
+        lines.append("")
+    lines.append(
+        "Seed by seed: spawns that detected fire out of those flown, and in brackets the mean "
+        "time to detection (simulated s) over those that did. Paired: the variants share their "
+        f"PPO seeds, so each seed is compared with the same seed of `{reference}` (a "
+        f"`-sampled` method with `{reference}-sampled`): mean difference, method minus "
+        "reference, ± the 95 % interval (Student's t) over the pairs; time to detection over "
+        "the pairs where both detected. Ahead / level / behind counts the pairs by who "
+        "detected from more spawns."
+    )
+    return "\n".join(lines) + "\n"
+
+
+def write_paired_tables(
+    out_dir: Path, rows: Sequence[dict[str, Any]], reference: str = "base"
+) -> list[Path]:
+    """Write ``paired_summary.csv`` and ``tables_paired.md`` from the trained methods' rows."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    keys = [k for k, _l, _d in PAIRED_METRICS]
+    writer.writerow(
+        ["task", "method", "reference", "pairs", "ahead", "level", "behind"]
+        + [f"{k}_diff_{s}" for k in keys for s in ("mean", "ci95", "n")]
+    )
+    for p in paired_with_reference(rows, reference):
+        writer.writerow(
+            [p.task, p.method, p.reference, len(p.seeds), p.ahead, p.level, p.behind]
+            + [_cell(v) for k in keys for v in (p.mean[k], p.ci95[k], p.n[k])]
+        )
+    csv_path = out_dir / "paired_summary.csv"
+    atomic_write_text(csv_path, buf.getvalue())
+    md_path = out_dir / "tables_paired.md"
+    atomic_write_text(md_path, paired_tables(rows, reference))
     return [csv_path, md_path]
 
 
