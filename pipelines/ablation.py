@@ -10,14 +10,15 @@ The graph::
 
 No more trainings are in flight than the cluster has threads, each sent to a worker with a
 thread no other training holds (Dask pins a task to a worker at submission, so a training
-queued there behind another would wait for it while other workers fly short episodes); the
-next is submitted as one finishes. An evaluation task depends on its training task's future,
-so it starts as soon as that checkpoint exists, on whichever worker is free. Every unit writes
-its result to the results store (``<out>/units/*.json``; episodes as
-``<out>/episodes/<unit>.npz``) and is skipped on a re-run when its key is unchanged; a
-training unit whose worker died resumes from its last checkpoint (``checkpoint_every``) or
-starts over. A failed training makes its evaluations fail with ``upstream training failed``;
-the report covers every unit that succeeded.
+queued there behind another would wait for it while other workers fly short episodes); the next
+is submitted as one finishes, and work stealing may not move it (``pipelines.pinning``: it
+would take a training waiting behind a short episode to a worker busy training). An evaluation
+task depends on its training task's future, so it starts as soon as that checkpoint exists, on
+whichever worker is free. Every unit writes its result to the results store
+(``<out>/units/*.json``; episodes as ``<out>/episodes/<unit>.npz``) and is skipped on a re-run
+when its key is unchanged; a training unit whose worker died resumes from its last checkpoint
+(``checkpoint_every``) or starts over. A failed training makes its evaluations fail with
+``upstream training failed``; the report covers every unit that succeeded.
 
 Seeds (docs/style.md rule 12): ``SeedSequence(seed)`` is spawned into a training and an
 evaluation child; the training child is spawned once per seed index (the PPO seed is the
@@ -955,7 +956,12 @@ def run_ablation(
         records["report"] = report_rec
         return AblationResult(cfg.out_dir, cfg.out_dir / "report", records, (), 0.0)
 
-    with serve_per_host(client, cfg.twins_dir, cfg.out_dir / "servers") as handles:
+    from pipelines.pinning import pinned  # imports distributed
+
+    with (
+        serve_per_host(client, cfg.twins_dir, cfg.out_dir / "servers") as handles,
+        pinned(client, "train-"),  # a training stays on the worker it is sent to
+    ):
         urls = {host: h.url for host, h in handles.items()}
         manifest["servers"] = {host: {"url": h.url, "pid": h.pid} for host, h in handles.items()}
         nonce = uuid.uuid4().hex[:8]

@@ -238,6 +238,7 @@ class _TrainingsPerWorker(SchedulerPlugin):
         self.excess = 0
         self.workers: set[str] = set()
         self.scheduler: Any = None
+        self.queued: list[str] = []  # what the worker held each time one queued, and how
 
     async def start(self, scheduler: Any) -> None:
         self.scheduler = scheduler
@@ -246,8 +247,10 @@ class _TrainingsPerWorker(SchedulerPlugin):
         if finish != "processing" or not str(key).startswith("train-"):
             return
         ws = self.scheduler.tasks[key].processing_on
-        held = sum(str(ts.key).startswith("train-") for ts in ws.processing)
-        self.excess = max(self.excess, held - ws.nthreads)
+        held = [str(ts.key) for ts in ws.processing if str(ts.key).startswith("train-")]
+        if len(held) > ws.nthreads:
+            self.queued.append(f"{key} from {start} onto {ws.address} holding {held}")
+        self.excess = max(self.excess, len(held) - ws.nthreads)
         self.workers.add(ws.address)
 
 
@@ -268,18 +271,19 @@ def test_no_training_waits_on_a_worker_behind_another(
         cfg = replace(_config(twins, tmp_path / "three"), variants=("base",), n_seeds=3, n_spawns=1)
         result = run_ablation(cfg, client, progress=False)
 
-        def seen(dask_scheduler: Any) -> tuple[int, int]:
+        def seen(dask_scheduler: Any) -> tuple[int, int, list[str], Any]:
             mine = dask_scheduler.plugins[_TrainingsPerWorker.name]
-            return mine.excess, len(mine.workers)
+            steals = [e for e in dask_scheduler.get_events("stealing") if "train-" in str(e)]
+            return mine.excess, len(mine.workers), mine.queued, steals
 
-        excess, n_workers = client.run_on_scheduler(seen)
+        excess, n_workers, queued, steals = client.run_on_scheduler(seen)
     finally:
         client.unregister_scheduler_plugin(_TrainingsPerWorker.name)
     assert result.ok, [result.records[u].error for u in result.failed]
     assert sorted(u for u, r in result.records.items() if r.kind == "train") == [
         "train-base-s0", "train-base-s1", "train-base-s2"
     ]  # fmt: skip
-    assert excess == 0  # never a training queued behind another on a worker
+    assert excess == 0, (queued, steals)  # never a training queued behind another on a worker
     assert n_workers == 2  # both workers trained
 
 

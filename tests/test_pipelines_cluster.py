@@ -72,3 +72,68 @@ def test_drive_waits_for_the_work_its_refill_submits(tmp_path: Path) -> None:
     failed = store.get("c")
     assert failed is not None
     assert failed.error == "ValueError: c broke"
+
+
+def _sleep_then_where(seconds: float) -> str:
+    import time
+
+    from distributed import get_worker
+
+    time.sleep(seconds)
+    return str(get_worker().address)
+
+
+def _steal_requests(dask_scheduler: Any) -> list[str]:
+    """On the scheduler: run one work-stealing pass now; the keys it has asked to move."""
+    stealing = dask_scheduler.extensions["stealing"]
+    stealing.balance()  # what its periodic callback (every second) does
+    keys: list[str] = []
+    for _time, event in dask_scheduler.get_events("stealing"):
+        if event[0] == "request":
+            keys += [str(entry[2]) for entry in event[1]]
+    return keys
+
+
+def _where_a_queued_training_goes(pin: bool) -> tuple[str, list[str]]:
+    """Worker A flies a 3-s episode with a training queued behind it for A; worker B runs a
+    task of a prefix Dask has learnt takes 10 ms, but that takes 4 s (a training past its
+    variant's average). One stealing pass; returns (A, what it asked to move) and checks
+    where the training ran."""
+    from distributed import Client
+
+    from pipelines.pinning import pinned
+
+    local = {"processes": False, "n_workers": 2, "threads_per_worker": 1, "dashboard_address": None}
+    with Client(**local) as client:  # type: ignore[no-untyped-call]
+        a, b = sorted(client.nthreads())
+        for i in range(4):  # Dask learns: "quick" tasks take 10 ms, "episode" ones 3 s
+            client.submit(_sleep_then_where, 0.01, key=f"quick-{i}", workers=[b]).result()
+        client.submit(_sleep_then_where, 3.0, key="episode-0", workers=[a]).result()
+        with pinned(client, "train-" if pin else "nothing-") as ok:
+            assert ok
+            episode = client.submit(_sleep_then_where, 3.0, key="episode-1", workers=[a])
+            while not client.processing()[a]:
+                pass
+            on_b = client.submit(_sleep_then_where, 4.0, key="quick-long", workers=[b])
+            while not client.processing()[b]:
+                pass  # B now looks idle: its task's expected 10 ms against A's 3 s
+            training = client.submit(
+                _sleep_then_where, 0.1, key="train-x-s0", workers=[a], allow_other_workers=True
+            )
+            while "train-x-s0" not in client.processing()[a]:
+                pass
+            requests = client.run_on_scheduler(_steal_requests)
+            ran = training.result()
+            episode.result(), on_b.result()
+        if pin:
+            assert ran == a  # as soon as A's episode ended
+    return a, requests
+
+
+def test_a_training_sent_to_a_worker_is_not_stolen_by_a_busy_one() -> None:
+    """Work stealing asks to move the queued training to B (where it would wait for B's
+    task); with the ablation's trainings pinned, it leaves it on A."""
+    _a, requests = _where_a_queued_training_goes(pin=False)
+    assert requests == ["train-x-s0"]  # the scenario makes Dask steal it
+    _a, requests = _where_a_queued_training_goes(pin=True)
+    assert requests == []
