@@ -1084,6 +1084,13 @@ RESULTS_BEGIN = "<!-- ablation-results:begin (written from the results store; do
 RESULTS_END = "<!-- ablation-results:end -->"
 
 
+def seeds_note(variant_seeds: Sequence[Sequence[Any]]) -> str:
+    """The heading's note on variants with fewer seeds: ``" (vlm-top: 3, vlm-angled: 1)"``."""
+    if not variant_seeds:
+        return ""
+    return " (" + ", ".join(f"{v}: {n}" for v, n in variant_seeds) + ")"
+
+
 def results_section(out_dir: Path, command: str = "") -> str:
     """The Markdown section on an ablation, from its results store (report and manifest).
 
@@ -1108,7 +1115,7 @@ def results_section(out_dir: Path, command: str = "") -> str:
         RESULTS_BEGIN,
         "",
         f"## Reduced protocol: {len(cfg['variants'])} variants x {cfg['n_seeds']} seeds"
-        + "".join(f" ({v}: {n})" for v, n in cfg.get("variant_seeds", ()))
+        + seeds_note(cfg.get("variant_seeds", ()))
         + f", {cfg['timesteps']:,} PPO steps, tasks {', '.join(map(str, cfg['tasks']))}",
         "",
         f"- Twin `{cfg['twin']}`; trained on task {cfg['train_task']}; scorer `{cfg['scorer']}`"

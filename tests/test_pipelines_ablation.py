@@ -398,3 +398,11 @@ def test_a_variant_on_fewer_seeds_keeps_the_others_units(
     one = plan_ablation(replace(cfg, variants=("base",), n_seeds=5, variant_seeds=(("base", 2),)))
     assert one.seeds.train == derive_seeds(7, 5).train[:2]
     assert [u.key for u in one.train] == [u.key for u in full.train[:2]]
+
+
+def test_the_heading_names_every_variant_on_fewer_seeds() -> None:
+    from pipelines.ablation import seeds_note
+
+    assert seeds_note(()) == ""
+    assert seeds_note([["vlm-final", 1]]) == " (vlm-final: 1)"  # as the manifest's JSON holds it
+    assert seeds_note((("vlm-top", 3), ("vlm-angled", 1))) == " (vlm-top: 3, vlm-angled: 1)"
