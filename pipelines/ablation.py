@@ -78,6 +78,7 @@ __all__ = [
     "run_eval_unit",
     "run_report_unit",
     "run_train_unit",
+    "seeds_note",
     "write_results_doc",
 ]
 
