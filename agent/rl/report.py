@@ -472,6 +472,21 @@ def _seed_values(rows: Sequence[dict[str, Any]]) -> dict[str, float | None]:
     return values
 
 
+def _intervals(
+    samples: dict[str, list[float]],
+) -> tuple[dict[str, float], dict[str, float], dict[str, int]]:
+    """Per metric: mean (``nan`` with no value), :func:`_ci95` half-width and count."""
+    mean: dict[str, float] = {}
+    ci: dict[str, float] = {}
+    n: dict[str, int] = {}
+    for key, values in samples.items():
+        arr = np.asarray(values, dtype=np.float64)
+        mean[key] = float(arr.mean()) if arr.size else math.nan
+        ci[key] = _ci95(arr)
+        n[key] = int(arr.size)
+    return mean, ci, n
+
+
 _BySeed = dict[tuple[int, str], dict[int, list[dict[str, Any]]]]
 
 
@@ -489,14 +504,12 @@ def summarize_over_seeds(rows: Iterable[dict[str, Any]]) -> list[SeedSummaryRow]
     out: list[SeedSummaryRow] = []
     for (task, method), by_seed in sorted(_by_seed(rows).items()):
         values = [_seed_values(seed_rows) for seed_rows in by_seed.values()]
-        mean: dict[str, float] = {}
-        ci: dict[str, float] = {}
-        n: dict[str, int] = {}
-        for key, _label, _digits in SEED_METRICS:
-            arr = np.asarray([v[key] for v in values if v[key] is not None], dtype=np.float64)
-            mean[key] = float(arr.mean()) if arr.size else math.nan
-            ci[key] = _ci95(arr)
-            n[key] = int(arr.size)
+        mean, ci, n = _intervals(
+            {
+                key: [x for v in values if (x := v[key]) is not None]
+                for key, _label, _digits in SEED_METRICS
+            }
+        )
         group = [r for seed_rows in by_seed.values() for r in seed_rows]
         detected = sum(1 for r in group if r.get("detection_step") is not None)
         collided = sum(1 for r in group if r.get("collided"))
@@ -630,19 +643,16 @@ def paired_with_reference(
             continue
         mine = {i: _seed_values(by_seed[i]) for i in seeds}
         theirs = {i: _seed_values(ref_seeds[i]) for i in seeds}
-        mean: dict[str, float] = {}
-        ci: dict[str, float] = {}
-        n: dict[str, int] = {}
-        for key, _label, _digits in PAIRED_METRICS:
-            diffs = [
-                a - b
-                for i in seeds
-                if (a := mine[i][key]) is not None and (b := theirs[i][key]) is not None
-            ]
-            arr = np.asarray(diffs, dtype=np.float64)
-            mean[key] = float(arr.mean()) if arr.size else math.nan
-            ci[key] = _ci95(arr)
-            n[key] = int(arr.size)
+        mean, ci, n = _intervals(
+            {
+                key: [
+                    a - b
+                    for i in seeds
+                    if (a := mine[i][key]) is not None and (b := theirs[i][key]) is not None
+                ]
+                for key, _label, _digits in PAIRED_METRICS
+            }
+        )
         signs = [
             np.sign((mine[i]["detected_pct"] or 0.0) - (theirs[i]["detected_pct"] or 0.0))
             for i in seeds
