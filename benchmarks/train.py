@@ -33,10 +33,11 @@ batch 400, 20 epochs) in one run, one configuration after the other, against one
 * ``dask``: the Dask ablation's training loop where it runs, in a worker of a one-worker local
   cluster (``pipelines.cluster.connect``): the four envs one after the other, one torch
   thread (``python -m pipelines ablation``'s defaults); ``dask-threads``: the same with
-  ``--threads 2 --vec thread`` (the ``after`` loop); ``dask@nanny-malloc`` and
-  ``dask-threads@nanny-malloc``: each in a worker started with Dask's own nanny environment
-  (``MALLOC_TRIM_THRESHOLD_=65536``, which ``connect`` unsets; docs/pipelines.md), their
-  baselines.
+  ``--threads 2 --vec thread`` (the ``after`` loop); their baselines, each in a worker
+  started with one entry of Dask's own config that ``connect`` changes (docs/pipelines.md):
+  ``dask@nanny-malloc`` and ``dask-threads@nanny-malloc`` with the nanny's environment
+  (``MALLOC_TRIM_THRESHOLD_=65536``, which ``connect`` unsets), ``dask@profiler`` and
+  ``dask-threads@profiler`` with Dask's statistical profiler on (``connect`` turns it off).
 
 ``base`` and ``vlm-final`` each, with the same scorer (``--scorer``, default the training
 default ``firelite``). ``before`` runs today's env; the code as it was when the throughput
@@ -95,6 +96,11 @@ from gymnasium import spaces  # noqa: E402
 from agent.rl.config import PPOHyperparams, TrainConfig  # noqa: E402
 from agent.rl.heap import keep_heap  # noqa: E402
 from agent.rl.train import configure_threads, make_env, make_model, make_vec_env  # noqa: E402
+from pipelines.cluster import (  # noqa: E402
+    LOCAL_WORKER_CONFIG,
+    NANNY_MALLOC_KEY,
+    WORKER_PROFILER_KEY,
+)
 
 
 class DummyTrackEnv(gym.Env):  # type: ignore[type-arg,unused-ignore]
@@ -194,23 +200,27 @@ def bench_floor(cfg: TrainConfig, timesteps: int) -> dict[str, float]:
     return _learn(make_model(cfg, env, "cpu"), env, timesteps, 0)
 
 
+#: The ``@`` baselines of the Dask configurations: a worker started with one entry of
+#: ``pipelines.cluster.LOCAL_WORKER_CONFIG`` back at Dask's own default.
+DASK_DEFAULTS = {"nanny-malloc": (NANNY_MALLOC_KEY, 65536), "profiler": (WORKER_PROFILER_KEY, True)}
+
+
 @contextlib.contextmanager
-def _nanny_malloc_client() -> Iterator[Any]:
-    """A client of a one-worker local cluster started with Dask's own nanny environment
-    (``MALLOC_TRIM_THRESHOLD_=65536``), which the nanny also leaves in this process's
-    ``os.environ``: put back afterwards, so that later workers do not inherit it."""
+def _dask_default_client(entry: str) -> Iterator[Any]:
+    """A client of a one-worker local cluster started with ``connect``'s config but for one
+    entry at Dask's default (``DASK_DEFAULTS``). The nanny also leaves its environment entries
+    (``MALLOC_TRIM_THRESHOLD_``) in this process's ``os.environ``: put back afterwards, so that
+    later workers do not inherit them."""
     import importlib
 
     import dask
 
-    from pipelines.cluster import LOCAL_WORKER_ENVIRON
-
     dist: Any = importlib.import_module("distributed")  # untyped: its annotations fail strict
-    (key,) = LOCAL_WORKER_ENVIRON
-    variable = key.rsplit(".", 1)[1]
+    key, value = DASK_DEFAULTS[entry]
+    variable = NANNY_MALLOC_KEY.rsplit(".", 1)[1]
     ours = os.environ.get(variable)
     try:
-        with dask.config.set({key: 65536}):
+        with dask.config.set({**LOCAL_WORKER_CONFIG, key: value}):
             cluster = dist.LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0")
         with contextlib.closing(cluster), dist.Client(cluster) as client:
             yield client
@@ -222,16 +232,16 @@ def _nanny_malloc_client() -> Iterator[Any]:
 
 
 def bench_in_dask(
-    cfg: TrainConfig, timesteps: int, server_pid: int, nanny_malloc: bool
+    cfg: TrainConfig, timesteps: int, server_pid: int, default: str | None
 ) -> dict[str, float]:
     """:func:`bench_config` in the worker of a one-worker local Dask cluster.
 
-    ``nanny_malloc``: the worker starts with Dask's own ``pre-spawn-environ``
-    (``MALLOC_TRIM_THRESHOLD_=65536``) instead of ``pipelines.cluster.connect``'s.
+    ``default``: a key of ``DASK_DEFAULTS``, the worker started with that entry of Dask's
+    own config instead of ``pipelines.cluster.connect``'s; ``None``: ``connect``'s worker.
     """
     from pipelines.cluster import connect
 
-    ctx = _nanny_malloc_client() if nanny_malloc else connect(n_workers=1)
+    ctx = _dask_default_client(default) if default else connect(n_workers=1)
     with ctx as client:
         return dict(client.submit(bench_config, cfg, timesteps, server_pid).result())
 
@@ -337,7 +347,7 @@ def _priors(name: str, rev: str) -> list[str]:
     and the old revision's; for ``dask`` and ``dask-threads``, their ``@nanny-malloc``."""
     variant = name.rsplit("/", 1)[-1]
     if name.startswith("dask") and "@" not in name:
-        return [f"{name.rsplit('/', 1)[0]}@nanny-malloc/{variant}"]
+        return [f"{name.rsplit('/', 1)[0]}@{entry}/{variant}" for entry in DASK_DEFAULTS]
     if not name.startswith("after"):
         return []
     if name.startswith("after@glibc"):
@@ -395,13 +405,16 @@ def _round(
                 key = f"{name}/{variant}"
                 results[key] = bench_config(replace(cfg, variant=variant), timesteps, pid)
                 print(_line(key, results[key], results, str(rev)), flush=True)
-        for name in ("dask@nanny-malloc", "dask", "dask-threads@nanny-malloc", "dask-threads"):
-            if name in only:  # the ablation's loop, in a Dask worker
+        for loop in ("dask", "dask-threads"):
+            for name in (*(f"{loop}@{entry}" for entry in DASK_DEFAULTS), loop):
+                if name not in only:  # the ablation's loop, in a Dask worker
+                    continue
                 key = f"{name}/{variant}"
-                threads = 2 if name.startswith("dask-threads") else 1
+                threads = 2 if loop == "dask-threads" else 1
                 vec = "thread" if threads > 1 else "dummy"
                 cfg = replace(after, variant=variant, torch_threads=threads, vec=vec)
-                results[key] = bench_in_dask(cfg, timesteps, pid, name.endswith("@nanny-malloc"))
+                default = name.split("@", 1)[1] if "@" in name else None
+                results[key] = bench_in_dask(cfg, timesteps, pid, default)
                 print(_line(key, results[key], results, str(rev)), flush=True)
     return results
 
@@ -435,7 +448,7 @@ def main() -> None:
         "--only",
         default="before@REV,floor,before,after,after/dummy,after/subproc",
         help="configurations to run (also: after@glibc, dask, dask-threads and their "
-        "@nanny-malloc)",
+        "@nanny-malloc and @profiler)",
     )
     ap.add_argument(
         "--repeat", type=int, default=1, help="rounds over every configuration (medians printed)"

@@ -40,16 +40,28 @@ def _distributed() -> Any:
     return importlib.import_module("distributed")
 
 
-#: Dask config under which the local cluster's workers start. Dask's nanny gives every worker
-#: ``MALLOC_TRIM_THRESHOLD_=65536``; setting it at all turns off glibc's dynamic mmap threshold,
-#: so every allocation over 128 KiB is a fresh ``mmap`` whose pages fault in one by one. A PPO
-#: update on two threads then took 60,000 page faults per minibatch and 2.4x the time, and a
-#: training in a worker ran at half the speed it runs at with the entry unset, on one thread
-#: or two (docs/pipelines.md). Unset (``None``), a worker keeps glibc's defaults, or the value the
-#: parent process has. (The nanny also sets its entries in the parent's ``os.environ``, for
-#: good, so a cluster started with Dask's defaults passes 65536 on to every later one.)
-LOCAL_WORKER_ENVIRON: dict[str, Any] = {
-    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+#: Where Dask's nanny keeps the environment it gives every worker it starts.
+NANNY_MALLOC_KEY = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
+#: Dask's statistical profiler in each worker (on by default).
+WORKER_PROFILER_KEY = "distributed.worker.profile.enabled"
+
+#: Dask config under which the local cluster's workers start (docs/pipelines.md):
+#:
+#: - Dask's nanny gives every worker ``MALLOC_TRIM_THRESHOLD_=65536``; setting it at all turns
+#:   off glibc's dynamic mmap threshold, so every allocation over 128 KiB is a fresh ``mmap``
+#:   whose pages fault in one by one. A PPO update on two threads then took 60,000 page faults
+#:   per minibatch and 2.4x the time, and a training in a worker ran at half the speed it runs
+#:   at with the entry unset, on one thread or two. Unset (``None``), a worker keeps glibc's
+#:   defaults, or the value the parent process has. (The nanny also sets its entries in the
+#:   parent's ``os.environ``, for good, so a cluster started with Dask's defaults passes 65536
+#:   on to every later one.)
+#: - Dask's profiler wakes each worker's event loop every 10 ms to walk the stack of every
+#:   running task, which takes the GIL from the training each time (and a core's share from
+#:   the other worker on a small machine). Off, the dashboard's *Profile* page stays empty;
+#:   nothing else changes.
+LOCAL_WORKER_CONFIG: dict[str, Any] = {
+    NANNY_MALLOC_KEY: None,
+    WORKER_PROFILER_KEY: False,
 }
 
 
@@ -103,7 +115,7 @@ def connect(
     workers = n_workers if n_workers is not None else max(1, os.cpu_count() or 1)
     import dask
 
-    with dask.config.set(LOCAL_WORKER_ENVIRON):
+    with dask.config.set(LOCAL_WORKER_CONFIG):
         cluster = LocalCluster(
             n_workers=workers,
             threads_per_worker=threads_per_worker,

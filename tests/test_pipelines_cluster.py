@@ -33,6 +33,37 @@ def test_local_workers_keep_glibcs_malloc_and_reuse_freed_memory(
     assert faults < 256, f"{faults:.0f} page faults per reused 16 MiB buffer"
 
 
+def _busy(seconds: float) -> int:
+    """Python work for ``seconds`` (what Dask's profiler would sample)."""
+    import time
+
+    end, n = time.perf_counter() + seconds, 0
+    while time.perf_counter() < end:
+        n += 1
+    return n
+
+
+def test_local_workers_run_no_statistical_profiler() -> None:
+    """Dask's profiler takes the GIL from a training 100 times a second; the local cluster's
+    workers start without it, so a task leaves no samples behind."""
+    from distributed import LocalCluster
+
+    from pipelines.cluster import connect
+
+    with connect(n_workers=1) as client:
+        assert client.submit(_busy, 1.5, pure=False).result() > 0  # past a profile cycle (1 s)
+        assert client.profile()["count"] == 0
+        (on,) = client.run(lambda dask_worker: "profile" in dask_worker.periodic_callbacks).values()
+        assert on is False
+    # the same task in a worker with Dask's defaults is sampled: the check above can fail
+    with (
+        LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as cluster,
+        cluster.get_client() as client,
+    ):
+        client.submit(_busy, 1.5, pure=False).result()
+        assert client.profile()["count"] > 0
+
+
 def _unit(unit_id: str, fail: bool = False) -> object:
     from pipelines.store import UnitRecord
 
