@@ -344,7 +344,7 @@ def bench_glibc_malloc(
 
 def _priors(name: str, rev: str) -> list[str]:
     """The configurations a line is compared with: for ``after``, ``before`` of its variant
-    and the old revision's; for ``dask`` and ``dask-threads``, their ``@nanny-malloc``."""
+    and the old revision's; for ``dask`` and ``dask-threads``, their ``@`` baselines."""
     variant = name.rsplit("/", 1)[-1]
     if name.startswith("dask") and "@" not in name:
         return [f"{name.rsplit('/', 1)[0]}@{entry}/{variant}" for entry in DASK_DEFAULTS]

@@ -40,7 +40,7 @@ def _distributed() -> Any:
     return importlib.import_module("distributed")
 
 
-#: Where Dask's nanny keeps the environment it gives every worker it starts.
+#: The Dask config entry for the ``MALLOC_TRIM_THRESHOLD_`` Dask's nanny gives every worker.
 NANNY_MALLOC_KEY = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
 #: Dask's statistical profiler in each worker (on by default).
 WORKER_PROFILER_KEY = "distributed.worker.profile.enabled"
