@@ -406,14 +406,14 @@ def _round(
                 results[key] = bench_config(replace(cfg, variant=variant), timesteps, pid)
                 print(_line(key, results[key], results, str(rev)), flush=True)
         for loop in ("dask", "dask-threads"):
-            for name in (*(f"{loop}@{entry}" for entry in DASK_DEFAULTS), loop):
+            for default in (*DASK_DEFAULTS, None):  # its baselines, then connect's worker
+                name = f"{loop}@{default}" if default else loop
                 if name not in only:  # the ablation's loop, in a Dask worker
                     continue
                 key = f"{name}/{variant}"
                 threads = 2 if loop == "dask-threads" else 1
                 vec = "thread" if threads > 1 else "dummy"
                 cfg = replace(after, variant=variant, torch_threads=threads, vec=vec)
-                default = name.split("@", 1)[1] if "@" in name else None
                 results[key] = bench_in_dask(cfg, timesteps, pid, default)
                 print(_line(key, results[key], results, str(rev)), flush=True)
     return results

@@ -46,20 +46,22 @@ def _busy(seconds: float) -> int:
 def test_local_workers_run_no_statistical_profiler() -> None:
     """Dask's profiler takes the GIL from a training 100 times a second; the local cluster's
     workers start without it, so a task leaves no samples behind."""
+    import dask
     from distributed import LocalCluster
 
-    from pipelines.cluster import connect
+    from pipelines.cluster import LOCAL_WORKER_CONFIG, WORKER_PROFILER_KEY, connect
 
     with connect(n_workers=1) as client:
         assert client.submit(_busy, 1.5, pure=False).result() > 0  # past a profile cycle (1 s)
         assert client.profile()["count"] == 0
         (on,) = client.run(lambda dask_worker: "profile" in dask_worker.periodic_callbacks).values()
         assert on is False
-    # the same task in a worker with Dask's defaults is sampled: the check above can fail
-    with (
-        LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as cluster,
-        cluster.get_client() as client,
-    ):
+    # the same task in a worker with Dask's profiler on is sampled: the check above can fail.
+    # (Only that entry at Dask's default: the nanny's malloc entry would also be written into
+    # this process's os.environ for good, and every later cluster of the session inherit it.)
+    with dask.config.set({**LOCAL_WORKER_CONFIG, WORKER_PROFILER_KEY: True}):
+        cluster = LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0")
+    with cluster, cluster.get_client() as client:
         client.submit(_busy, 1.5, pure=False).result()
         assert client.profile()["count"] > 0
 
